@@ -539,7 +539,8 @@ def _allocate_row(B: np.ndarray, w: np.ndarray, fmax: np.ndarray) -> np.ndarray:
     """One command row: scaled, min-fuel LP in units of f_max, then polished."""
     Bs = B * fmax  # thrust in units of f_max: 0 <= x <= 1
     norm = np.abs(Bs).max(axis=1)
-    Bs, w = Bs / norm[:, None], w / norm
+    live = norm > 0.0  # a wrench component no thruster makes (nozzles through the centre of mass: no torque)
+    Bs, w = Bs[live] / norm[live, None], w[live] / norm[live]
     w = Bs @ np.linalg.lstsq(Bs, w, rcond=None)[0]  # drop what B cannot produce
     if np.abs(w).max(initial=0.0) < 1e-15:
         return np.zeros_like(fmax)

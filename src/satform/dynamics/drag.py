@@ -25,7 +25,7 @@ from ..components.spec import Strict, Vec3
 from ..frames import OMEGA_EARTH, R_EARTH
 from .forces import ForceModel, _need_earth
 
-__all__ = ["DragSpec", "Drag", "exponential_density"]
+__all__ = ["DragSpec", "Drag", "exponential_density", "inertial_drag"]
 
 # Vallado, Fundamentals of Astrodynamics, Table 8-4 (exponential model), the 400–450 km band
 DEFAULT_DENSITY_KG_M3 = 3.725e-12
@@ -157,3 +157,17 @@ class Drag(ForceModel):
         speed = np.linalg.norm(v_rel, axis=-1)
         k = 0.5 * rho * self.cd * self.area(s, v_rel) / self.mass_kg * speed  # 1/s
         return -k[..., None] * v_rel
+
+
+def inertial_drag(spec: DragSpec, ballistic_m2_kg: float):
+    """``a(r, v)`` (m/s², inertial axes) of one body of ballistic coefficient C_D A / m
+    (m²/kg) in the atmosphere of ``spec``, from its inertial position and velocity (m, m/s):
+    the drag a propagated chief feels."""
+    earth_rate = np.array([0.0, 0.0, OMEGA_EARTH if spec.co_rotating else 0.0])
+
+    def acceleration(r: np.ndarray, v: np.ndarray) -> np.ndarray:
+        v_rel = v - np.cross(earth_rate, r)
+        rho = exponential_density(np.linalg.norm(r) - R_EARTH, spec.density_kg_m3, spec.reference_height_m,
+                                  spec.scale_height_m)
+        return -0.5 * rho * ballistic_m2_kg * np.linalg.norm(v_rel) * v_rel
+    return acceleration

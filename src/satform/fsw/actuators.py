@@ -57,6 +57,11 @@ class Actuator(Component):
         """The per-axis body force it can hold (N), or None (unlimited)."""
         return None
 
+    def switch_times(self, memory) -> np.ndarray:
+        """Times within the current period (s from its sample) at which :meth:`output` changes:
+        where a fixed-step integrator must cut its step (none: the output is held)."""
+        return np.zeros(0)
+
     #: True when :meth:`declared_failed` can report anything (its fault detection is on)
     reports_health: ClassVar[bool] = False
 
@@ -281,6 +286,13 @@ class Thrusters(Actuator):
             integral, peak = integral * force_scale, peak * force_scale
         memory.delta_v_m_s = memory.delta_v_m_s + integral / self.mass_kg
         memory.peak_force_per_axis_N = max(memory.peak_force_per_axis_N, float(peak.max(initial=0.0)))
+
+    def switch_times(self, memory: ThrusterMemory) -> np.ndarray:
+        """The pulses' ends (s from the cycle's start): each thruster fires from 0 to its on-time."""
+        if memory is None or memory.on_time_s is None:
+            return np.zeros(0)
+        t_on = np.asarray(memory.on_time_s, dtype=float)
+        return np.unique(t_on[t_on > 0.0])
 
     def output(self, t_in_cycle: float, memory: ThrusterMemory) -> Output:
         force, torque = pulse_force_torque(memory.on_time_s, t_in_cycle, self.thrusters)

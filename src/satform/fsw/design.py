@@ -10,7 +10,8 @@ and names the perturbations the flight software models too.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+
+from dataclasses import dataclass, replace
 
 import numpy as np
 from pydantic import Field
@@ -96,5 +97,14 @@ def design_model(spec: DesignModelSpec, truth: Plant) -> DesignModel:
     forces = tuple(f for f in truth.forces if not f.perturbation or type(f).type_name in spec.perturbations)
     mass = truth.mass_kg * spec.mass_scale if spec.mass_scale != 1.0 else truth.mass_kg
     inertia = truth.inertia * spec.inertia_scale if spec.inertia_scale != 1.0 else truth.inertia
-    return DesignModel(Plant(mass, inertia, frame=truth.frame, forces=forces,
+    return DesignModel(Plant(mass, inertia, frame=_modelled_frame(truth.frame, forces), forces=forces,
                              attitude_parameters=truth.attitude_parameters))
+
+
+def _modelled_frame(frame, forces):
+    """The frame as the model sees it: a propagated chief's perturbations the model leaves out
+    are not subtracted either (they would be an error of their full size, not their difference)."""
+    chief = getattr(frame, "orbit", None)
+    if not hasattr(chief, "modelled"):
+        return frame
+    return replace(frame, orbit=chief.modelled(type(f).type_name for f in forces if f.perturbation))

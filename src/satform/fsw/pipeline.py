@@ -200,6 +200,15 @@ class FlightSoftware:
         out = self.actuator.output(t_step - memory.t_sample, memory.stages.get(self.actuator.key))
         return self._faulted(t_step, out)
 
+    def switch_times(self, t0: float, t1: float, memory: PipelineMemory | None) -> list[float]:
+        """The actuator's switch times strictly inside (t0, t1) (s), a step's cuts; a switch within
+        1e-9 of the step of its ends is at the end."""
+        if memory is None or self.period_s is None:
+            return []
+        tol = 1e-9 * (t1 - t0)
+        times = memory.t_sample + self.actuator.switch_times(memory.stages.get(self.actuator.key))
+        return sorted(float(x) for x in times if t0 + tol < x < t1 - tol)
+
     def commands(self, t: float, s: PlantState, extra: np.ndarray, held: Output | None) -> Commands:
         """Force (reference frame) and torque applied at t, and the continuous states' derivative."""
         if self.period_s is None:

@@ -30,7 +30,7 @@ from .mean_elements import osculating_from_mean, osculating_to_mean
 from .relative import ROE, elements_from_roe
 
 __all__ = ["j2_secular_rates", "j2_invariant_deputy", "along_track_orbit", "projected_circular_orbit",
-           "ei_separated_orbit", "deputy_state"]
+           "ei_separated_orbit", "deputy_state", "relative_orbit_roe"]
 
 
 def j2_secular_rates(mean: Elements, j2: float = J2_EARTH, r_e: float = R_EARTH,
@@ -117,3 +117,25 @@ def deputy_state(chief_osculating: Elements, roe: ROE, *, j2_invariant: bool = T
     r, v = elements_to_cartesian(deputy, mu)
     return r, v, deputy
 
+
+
+def relative_orbit_roe(spec, chief: Elements, *, mean: bool = False, mu: float = MU_EARTH) -> np.ndarray:
+    """The ROE (6,) a relative-orbit spec gives (``roe``, or a ``geometry`` with its sizes, the
+    keys of ``satellites.N.relative_orbit``) about the chief's elements. With ``mean`` (the chief's
+    mean elements) and the spec's ``j2_invariant``, δa is the J2-invariant one."""
+    phase = np.radians(spec.phase_deg or 0.0)
+    if spec.roe is not None:
+        roe = ROE(*spec.roe)
+    elif spec.geometry == "along_track":
+        roe = along_track_orbit(chief, spec.separation_m)
+    elif spec.geometry == "projected_circular":
+        roe = projected_circular_orbit(chief, spec.radius_m, phase)
+    else:
+        roe = ei_separated_orbit(chief, spec.radial_m, spec.cross_track_m,
+                                 np.radians(90.0 if spec.phase_deg is None else spec.phase_deg),
+                                 spec.along_track_m or 0.0)
+    roe = np.array(roe, dtype=float)
+    if mean and spec.j2_invariant:
+        deputy = j2_invariant_deputy(chief, ROE(*roe), mu=mu)
+        roe[0] = float(deputy.a_m / chief.a_m - 1.0)
+    return roe

@@ -18,7 +18,7 @@ from ..frames import MU_EARTH
 from .elements import Elements, elements_to_cartesian, mean_motion, propagate_kepler
 from .relative import lvlh_matrix
 
-__all__ = ["KeplerOrbit", "PropagatedChief"]
+__all__ = ["KeplerOrbit", "PropagatedChief", "ModelledChief"]
 
 
 @dataclass(frozen=True)
@@ -111,10 +111,11 @@ def _true_anomaly(elements: Elements, mu: float, t_s: float) -> float:
 
 class PropagatedChief:
     """A real chief as the reference: its inertial state propagated once, before the run, under
-    two-body gravity and J2 (scipy's DOP853 at rtol 1e-12, dense output), and the LVLH frame
-    following it (DESIGN A.1): ω = [0, −|h|/r², −r a_N/|h|] with a_N its acceleration along the
-    orbit normal (J2's), ω̇ by central differences of ω, and its perturbing acceleration
-    (J2) — which the frame subtracts from the satellites', as their motion is relative to it.
+    two-body gravity, J2 and optionally drag (scipy's DOP853 at rtol 1e-12, dense output), and
+    the LVLH frame following it (DESIGN A.1): ω = [0, −|h|/r², −r a_N/|h|] with a_N its
+    perturbing acceleration along the orbit normal, ω̇ by central differences of ω, and that
+    perturbing acceleration — which the frame subtracts from the satellites', as their motion is
+    relative to it.
 
     Parameters
     ----------
@@ -123,23 +124,26 @@ class PropagatedChief:
     duration_s : float
         The propagation covers [0, duration_s] (and a margin past it).
     j2, r_e, mu : the perturbation's constants.
+    drag : callable ``(r, v) -> a`` (inertial, m/s²), optional
+        The chief's drag, added to its perturbation (and so subtracted from the satellites').
     """
 
     constant_rate = False
     _DT_RATE_S = 0.5  # central-difference step of ω̇ (s)
 
-    def __init__(self, start, duration_s: float, *, j2: float, r_e: float, mu: float = MU_EARTH):
+    def __init__(self, start, duration_s: float, *, j2: float, r_e: float, mu: float = MU_EARTH, drag=None):
         from scipy.integrate import solve_ivp
 
         from ..frames import j2_acceleration
         self.start, self.mu, self.j2, self.r_e = start, float(mu), float(j2), float(r_e)
         self._j2 = lambda r: j2_acceleration(r, self.mu, self.j2, self.r_e)
+        self._drag = drag
         r0, v0 = start.inertial_state(0.0)
         end = float(duration_s) + max(60.0, 0.01 * float(duration_s))
 
         def rhs(t, y):
             r = y[:3]
-            return np.r_[y[3:], -self.mu * r / np.linalg.norm(r) ** 3 + self._j2(r)]
+            return np.r_[y[3:], -self.mu * r / np.linalg.norm(r) ** 3 + self._perturbing(r, y[3:])]
         forward = solve_ivp(rhs, (0.0, end), np.r_[r0, v0], method="DOP853", rtol=1e-12, atol=1e-7, dense_output=True)
         if forward.status != 0:
             raise ValueError(f"orbit.propagated: the chief's propagation failed ({forward.message})")
@@ -165,9 +169,14 @@ class PropagatedChief:
     def radius_at(self, t_s) -> float:
         return float(np.linalg.norm(self._state(float(t_s))[0]))
 
-    def perturbation(self, t_s: float) -> np.ndarray:
-        """The chief's perturbing (J2) acceleration, inertial axes (m/s²)."""
-        return self._j2(self._state(float(t_s))[0])
+    def _perturbing(self, r: np.ndarray, v: np.ndarray, kinds=("j2", "drag")) -> np.ndarray:
+        a = self._j2(r) if "j2" in kinds else np.zeros(3)
+        return a + self._drag(r, v) if self._drag is not None and "drag" in kinds else a
+
+    def perturbation(self, t_s: float, kinds=("j2", "drag")) -> np.ndarray:
+        """The chief's perturbing acceleration (of ``kinds``: J2, and drag where it has one),
+        inertial axes (m/s²)."""
+        return self._perturbing(*self._state(float(t_s)), kinds)
 
     def lvlh_rate_at(self, t_s: float) -> np.ndarray:
         """[0, −|h|/r², −r a_N/|h|] (rad/s), LVLH axes."""
@@ -185,8 +194,28 @@ class PropagatedChief:
         r, v = self._state(float(t_s))
         return lvlh_matrix(r, v).T @ v
 
-    def origin_perturbation_lvlh(self, t_s: float) -> np.ndarray:
-        """The chief's perturbing acceleration in LVLH axes (m/s²): what the satellites' own
-        perturbations are measured against."""
+    def origin_perturbation_lvlh(self, t_s: float, kinds=("j2", "drag")) -> np.ndarray:
+        """The chief's perturbing acceleration (of ``kinds``) in LVLH axes (m/s²): what the
+        satellites' own perturbations are measured against."""
         r, v = self._state(float(t_s))
-        return lvlh_matrix(r, v).T @ self.perturbation(t_s)
+        return lvlh_matrix(r, v).T @ self.perturbation(t_s, kinds)
+
+    def modelled(self, kinds) -> "ModelledChief":
+        """This chief as a model that knows only the perturbations ``kinds`` sees it: the same
+        motion and frame, but only those of its accelerations subtracted from the satellites'
+        (a flight software that models J2 and not drag expects the chief's J2 and not its drag)."""
+        return ModelledChief(self, tuple(kinds))
+
+
+class ModelledChief:
+    """A :class:`PropagatedChief` seen through a model of some of its perturbations (see
+    :meth:`PropagatedChief.modelled`): everything delegated but the subtracted perturbation."""
+
+    def __init__(self, chief: PropagatedChief, kinds: tuple[str, ...]):
+        self._chief, self.kinds = chief, kinds
+
+    def __getattr__(self, name):
+        return getattr(self._chief, name)
+
+    def origin_perturbation_lvlh(self, t_s: float) -> np.ndarray:
+        return self._chief.origin_perturbation_lvlh(t_s, self.kinds)

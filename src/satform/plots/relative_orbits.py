@@ -1,7 +1,8 @@
 """The relative-orbit figure of a formation started from relative orbit elements: the relative
 orbit in the along-track/radial and cross-track/radial planes (LVLH: along-track x, cross-track
 −y, radial −z) and the mean relative eccentricity and inclination vectors over the run (a δe,
-a δi, m), where E/I separation and J2 drift show."""
+a δi, m), where E/I separation and J2 drift show; and, for impulsive ROE control, the formation
+error over time and the Δv of each manoeuvre."""
 
 from __future__ import annotations
 
@@ -9,9 +10,9 @@ import numpy as np
 import xarray as xr
 from matplotlib.figure import Figure
 
-from .common import _new_figure, _title
+from .common import _TIME_LABEL, _new_figure, _sat_colors, _time, _title
 
-__all__ = ["_fig_relative_orbit"]
+__all__ = ["_fig_relative_orbit", "_fig_relative_orbit_error", "_fig_delta_v_per_manoeuvre"]
 
 
 def _fig_relative_orbit(ds: xr.Dataset) -> Figure:
@@ -39,4 +40,56 @@ def _fig_relative_orbit(ds: xr.Dataset) -> Figure:
     axes[1, 0].set_title("mean relative eccentricity vector (dot: start)", fontsize=9)
     axes[1, 1].set_title("mean relative inclination vector (dot: start)", fontsize=9)
     _title(fig, ds, "Relative orbits about satellite 1")
+    return fig
+
+
+def _deputies(ds: xr.Dataset, var: str) -> list[int]:
+    """Satellite indices with any finite value of ``var`` (the steered deputies)."""
+    v = ds[var].values
+    return [k for k in range(v.shape[1]) if np.isfinite(v[:, k]).any() and np.nanmax(np.abs(v[:, k])) > 0]
+
+
+def _fig_relative_orbit_error(ds: xr.Dataset) -> Figure:
+    """|relative_orbit_error| per deputy (m, log scale) against time, with the LVLH components."""
+    t = _time(ds)
+    err = ds["relative_orbit_error"].values
+    sats = _deputies(ds, "relative_orbit_error")
+    fig = _new_figure(9.0, 6.0)
+    top, bottom = fig.subplots(2, 1, sharex=True)
+    for k, color in zip(sats, _sat_colors(sats)):
+        top.semilogy(t, np.linalg.norm(err[:, k], axis=-1), color=color, lw=0.8, label=f"sat {k + 1}")
+        for axis, ls in zip(range(3), ("-", "--", ":")):
+            bottom.plot(t, err[:, k, axis], color=color, ls=ls, lw=0.7,
+                        label=f"sat {k + 1} {'xyz'[axis]}" if len(sats) < 4 else None)
+    top.axhline(1.0, color="0.4", ls=":", lw=0.9, label="1 m")
+    top.set_ylabel("|formation error| [m]")
+    bottom.set_ylabel("LVLH components [m]")
+    bottom.set_xlabel(_TIME_LABEL)
+    for ax in (top, bottom):
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="upper right", fontsize=7)
+    _title(fig, ds, "Formation error: true position minus the target formation's (chief's LVLH axes)")
+    return fig
+
+
+def _fig_delta_v_per_manoeuvre(ds: xr.Dataset) -> Figure:
+    """The Δv of each manoeuvre (the increase of ``commanded_delta_v`` between records) as
+    stems per deputy, and the cumulative Δv."""
+    t = _time(ds)
+    dv = ds["commanded_delta_v"].values
+    sats = [k for k in range(dv.shape[1]) if dv[-1, k] > 0] or [0]
+    fig = _new_figure(9.0, 6.0)
+    top, bottom = fig.subplots(2, 1, sharex=True)
+    for k, color in zip(sats, _sat_colors(sats)):
+        step = np.diff(dv[:, k], prepend=0.0)
+        burn = step > 0
+        top.vlines(t[burn], 0.0, 1e3 * step[burn], color=color, lw=1.2, label=f"sat {k + 1}: {burn.sum()} manoeuvres")
+        bottom.plot(t, 1e3 * dv[:, k], color=color, lw=1.0, label=f"sat {k + 1}")
+    top.set_ylabel("Δv per manoeuvre [mm/s]")
+    bottom.set_ylabel("cumulative Δv [mm/s]")
+    bottom.set_xlabel(_TIME_LABEL)
+    for ax in (top, bottom):
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="upper left", fontsize=7)
+    _title(fig, ds, "Manoeuvres: Δv commanded per record interval")
     return fig

@@ -140,8 +140,11 @@ def make_orbit(scenario: Scenario) -> CircularOrbit | None:
     return CircularOrbit(radius, inc, np.radians(o.raan_deg), np.radians(o.arg_latitude_deg))
 
 
-def _propagated(scenario: Scenario, orbit):
-    """The chief of ``[orbit] propagated = true`` (under the scenario's j2), or ``orbit``."""
+def _propagated(scenario: Scenario, orbit, masses: np.ndarray):
+    """The chief of ``[orbit] propagated = true`` (under the scenario's j2, and its drag with
+    ``chief_satellite``), or ``orbit``."""
+    if scenario.orbit is not None and scenario.orbit.chief_satellite is not None and not scenario.orbit.propagated:
+        raise ValueError("orbit.chief_satellite: read only with propagated = true (the chief the frame follows)")
     if scenario.orbit is None or not scenario.orbit.propagated:
         return orbit
     if scenario.reference_frame != "lvlh":
@@ -151,11 +154,32 @@ def _propagated(scenario: Scenario, orbit):
                          "has none (without it the chief is the Keplerian reference point)")
     from ..frames import J2_EARTH
     from ..orbits.reference import PropagatedChief
-    return PropagatedChief(orbit, scenario.duration_s, j2=J2_EARTH, r_e=R_EARTH)
+    return PropagatedChief(orbit, scenario.duration_s, j2=J2_EARTH, r_e=R_EARTH,
+                           drag=_chief_drag(scenario, masses))
 
 
-def make_frame(scenario: Scenario, orbit: CircularOrbit | None):
-    orbit = _propagated(scenario, orbit)
+def _chief_drag(scenario: Scenario, masses: np.ndarray):
+    """The drag the propagated chief feels (satellite ``chief_satellite``'s), or None."""
+    k = scenario.orbit.chief_satellite
+    if k is None:
+        return None
+    if k > len(masses):
+        raise ValueError(f"orbit.chief_satellite: satellite {k} is not among the satellites 1..{len(masses)}")
+    drag = [f for f in scenario.environment.forces if getattr(f, "type", None) == "drag"]
+    if not drag:
+        raise ValueError("orbit.chief_satellite: the chief then feels the scenario's drag, and [[environment.forces]] "
+                         "has none")
+    from ..dynamics.drag import inertial_drag
+    spec = drag[0]
+    if spec.area_m2 is None:
+        raise ValueError("orbit.chief_satellite: the chief's drag needs a fixed area (environment.forces drag "
+                         "area_m2); with faces it depends on an attitude the chief's propagation does not have")
+    pick = lambda v: float(np.broadcast_to(np.asarray(v, dtype=float), (len(masses),))[k - 1])  # noqa: E731
+    return inertial_drag(spec, pick(spec.drag_coefficient) * pick(spec.area_m2) / float(masses[k - 1]))
+
+
+def make_frame(scenario: Scenario, orbit: CircularOrbit | None, masses: np.ndarray | None = None):
+    orbit = _propagated(scenario, orbit, np.zeros(0) if masses is None else masses)
     if scenario.reference_frame == "lvlh":
         return LVLHFrame(orbit)
     if scenario.reference_frame == "earth_centred_inertial":
@@ -491,7 +515,7 @@ def _relative_orbit_starts(scenario: Scenario, sats: _Satellites, frame) -> None
         raise ValueError(f"satellites.{wanted[0][0] + 1}.relative_orbit: read with reference_frame = 'lvlh' and an "
                          "[orbit] (the orbit it is relative to)")
     from ..orbits import ROE, cartesian_to_elements, deputy_state, elements_from_roe, elements_to_cartesian
-    from ..orbits import along_track_orbit, ei_separated_orbit, projected_circular_orbit
+    from ..orbits.design import relative_orbit_roe
     from ..orbits.analysis import inertial_to_frame
     start = getattr(frame.orbit, "start", frame.orbit)  # a propagated chief starts on its [orbit]
     r_c, v_c = start.inertial_state(0.0)
@@ -504,17 +528,7 @@ def _relative_orbit_starts(scenario: Scenario, sats: _Satellites, frame) -> None
             raise ValueError(f"{key}.{clash[0]}: give it or relative_orbit, not both")
         if ro.j2_invariant and not has_j2:
             raise ValueError(f"{key}.relative_orbit.j2_invariant: the scenario has no j2 force to be invariant to")
-        phase = np.radians(ro.phase_deg or 0.0)
-        if ro.roe is not None:
-            roe = ROE(*ro.roe)
-        elif ro.geometry == "along_track":
-            roe = along_track_orbit(chief, ro.separation_m)
-        elif ro.geometry == "projected_circular":
-            roe = projected_circular_orbit(chief, ro.radius_m, phase)
-        else:
-            roe = ei_separated_orbit(chief, ro.radial_m, ro.cross_track_m,
-                                     np.radians(90.0 if ro.phase_deg is None else ro.phase_deg),
-                                     ro.along_track_m or 0.0)
+        roe = ROE(*relative_orbit_roe(ro, chief))
         try:
             if ro.j2_invariant:  # mean ROE, through the mean elements
                 r, v, _ = deputy_state(chief, roe, mu=frame.orbit.mu)
@@ -534,7 +548,7 @@ def build(scenario: Scenario, batch_seeds: list[int] | None = None, scenario_dir
     """
     sats = _generated_satellites(scenario) if scenario.swarm is not None else _listed_satellites(scenario)
     orbit = make_orbit(scenario)
-    frame = make_frame(scenario, orbit)
+    frame = make_frame(scenario, orbit, sats.masses)
     n = len(sats.masses)
     context = BuildContext(scenario=scenario, n=n, masses=sats.masses, inertias=sats.inertias, initial=sats.initial,
                            frame=frame, orbit=orbit, seed=scenario.seed, batch_seeds=batch_seeds,

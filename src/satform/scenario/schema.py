@@ -112,7 +112,8 @@ class OrbitSpec(Strict):
     Elliptic: ``semi_major_axis_m`` and ``eccentricity`` (0 ≤ e < 1), with inclination, RAAN,
     ``arg_perigee_deg`` and the ``true_anomaly_deg`` at t = 0. ``propagated``: the reference is a
     real chief starting on that orbit and moving under the scenario's J2 (the LVLH frame follows
-    it), not a Keplerian point."""
+    it), not a Keplerian point; ``chief_satellite``: that chief is satellite K — it also feels
+    the scenario's drag with K's ballistic coefficient, so that K stays at the frame's origin."""
 
     altitude_m: float | None = Field(None, gt=0)
     radius_m: float | None = Field(None, gt=0)
@@ -121,6 +122,7 @@ class OrbitSpec(Strict):
     arg_perigee_deg: float = 0.0
     true_anomaly_deg: float = 0.0
     propagated: bool = False
+    chief_satellite: int | None = Field(None, ge=1)
     inclination_deg: float = Field(0.0, ge=0, le=180)
     raan_deg: float = 0.0
     arg_latitude_deg: float = 0.0
@@ -214,7 +216,7 @@ class RelativeOrbitSpec(Strict):
     def _one_form(self):
         if (self.roe is None) == (self.geometry is None):
             raise ValueError("give roe (six numbers) or a geometry by name, not both")
-        sizes = {k for k in self.model_fields_set if k not in ("roe", "geometry", "j2_invariant")}
+        sizes = {k for k in self.model_fields_set if k not in ("roe", "geometry", "j2_invariant", "start_s")}
         allowed = set() if self.geometry is None else RELATIVE_GEOMETRY_KEYS[self.geometry]
         extra = sorted(sizes - allowed)
         if extra:
@@ -226,6 +228,13 @@ class RelativeOrbitSpec(Strict):
         if missing:
             raise ValueError(f"{missing[0]}: needed by geometry {self.geometry!r}")
         return self
+
+
+class FormationTarget(RelativeOrbitSpec):
+    """One formation of ``target_formations``: a relative orbit (the keys of ``relative_orbit``)
+    and the time it starts (s)."""
+
+    start_s: float = Field(ge=0)
 
 
 class SatelliteSpec(Strict):
@@ -252,6 +261,7 @@ class SatelliteSpec(Strict):
     desired_mrp: Vec3 | None = None
     station_m: Vec3 | None = None
     target_elements: list[float] | None = Field(None, min_length=6, max_length=6)
+    target_formations: list[FormationTarget] | None = None
     K_r: Gain | None = None
     K_v: Gain | None = None
     K_omega: Gain | None = None

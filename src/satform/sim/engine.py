@@ -81,6 +81,15 @@ def _check_finite(x: np.ndarray, t: float) -> None:
         raise SimulationError(f"the state became non-finite at t = {t:.6g} s")
 
 
+def _rk4_step(model, t: float, x: np.ndarray, h: float, held) -> np.ndarray:
+    """One classical RK4 step of length h from (t, x) with the actuator output ``held``."""
+    k1 = model.derivative(t, x, held)
+    k2 = model.derivative(t + 0.5 * h, x + 0.5 * h * k1, held)
+    k3 = model.derivative(t + 0.5 * h, x + 0.5 * h * k2, held)
+    k4 = model.derivative(t + h, x + h * k3, held)
+    return x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+
 def _run_rk4(model, duration_s: float, integ: RK4, record_interval_s: float,
              progress: ProgressCallback | None) -> tuple[_Recorder, dict]:
     h = integ.step_s
@@ -103,11 +112,14 @@ def _run_rk4(model, duration_s: float, integ: RK4, record_interval_s: float,
                 progress(t, duration_s)
         if k == n_steps:
             break
-        k1 = model.derivative(t, x, held)
-        k2 = model.derivative(t + 0.5 * h, x + 0.5 * h * k1, held)
-        k3 = model.derivative(t + 0.5 * h, x + 0.5 * h * k2, held)
-        k4 = model.derivative(t + h, x + h * k3, held)
-        x = model.normalize(x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4))
+        cuts = model.switch_times(t, t + h, memory) if sample_every else []
+        if not cuts:
+            x = model.normalize(_rk4_step(model, t, x, h, held))
+        else:  # a thruster pulse ends inside the step: integrate each piece with its own output,
+            # the one held inside it (at its middle: at a cut itself rounding may fall either side)
+            for a, b in zip([t] + cuts, cuts + [t + h]):
+                x = model.normalize(_rk4_step(model, a, x, b - a, model.hold(0.5 * (a + b), memory)))
+            n_eval += 4 * len(cuts)
         n_eval += 4
         if k % 64 == 0:
             _check_finite(x, t + h)

@@ -58,6 +58,10 @@ class FormationModel:
     def hold(self, t_step: float, memory: Any) -> Any:
         return self.fsw.hold(t_step, memory)
 
+    def switch_times(self, t0: float, t1: float, memory: Any) -> list[float]:
+        """Where the held actuator output changes inside the step (t0, t1) (s)."""
+        return self.fsw.switch_times(t0, t1, memory)
+
     def derivative(self, t: float, x: np.ndarray, held: Any) -> np.ndarray:
         s, extra = self.split(x)
         cmd = self.fsw.commands(t, s, extra, held)
