@@ -148,3 +148,23 @@ def test_a_thruster_pulse_that_ends_inside_an_integrator_step_is_integrated_exac
     v = result.dataset.velocity.values[-1, 0]
     np.testing.assert_allclose(v, [0.01 * 0.12 / 6.5, 0.0, 0.0], rtol=1e-12, atol=1e-18)
     assert result.summary["metrics"]["delta_v_m_s"][0] == pytest.approx(0.01 * 0.12 / 6.5, rel=1e-12)
+
+
+@pytest.mark.slow
+def test_canx45_formations_meets_canx45s_bar():
+    """The built-in: four formations in sequence on a relative-GNSS EKF with J2 and differential
+    drag; in every formation the control error (RMS and p95, after its reconfiguration) is under
+    CanX-4/5's 1 m and the navigation under its 10 cm, with a few tens of cm/s of Δv in all."""
+    result = satform.simulate(satform.load_scenario("canx45-formations"))
+    m = result.summary["metrics"]
+    for k in range(1, 5):
+        assert m[f"formation{k}_error_rms_m"][1] < 1.0, (k, m[f"formation{k}_error_rms_m"])
+        assert m[f"formation{k}_error_p95_m"][1] < 1.0, (k, m[f"formation{k}_error_p95_m"])
+        assert 0.0 < m[f"formation{k}_delta_v_m_s"][1] < 0.5
+    assert m["position_estimation_error_rms_m"] < 0.1
+    assert m["formation1_error_rms_m"][0] is None  # the chief is not steered
+    ds = result.dataset
+    assert np.abs(ds.position.values[:, 0]).max() < 1e-3  # CanX-4 stays at the origin of its own frame
+    assert m["thruster_pulses"][0] == 0 and m["thruster_pulses"][1] > 50
+    commanded = sum(m[f"formation{k}_delta_v_m_s"][1] for k in range(1, 5))
+    assert m["delta_v_m_s"][1] == pytest.approx(commanded, rel=0.05)  # flown vs commanded: min-pulse rounding

@@ -49,6 +49,16 @@ def _deputies(ds: xr.Dataset, var: str) -> list[int]:
     return [k for k in range(v.shape[1]) if np.isfinite(v[:, k]).any() and np.nanmax(np.abs(v[:, k])) > 0]
 
 
+def _label_panels(top, bottom, top_label: str, bottom_label: str, legend_at: str) -> None:
+    """Labels, grids and legends of a figure's two panels over time."""
+    top.set_ylabel(top_label)
+    bottom.set_ylabel(bottom_label)
+    bottom.set_xlabel(_TIME_LABEL)
+    for ax in (top, bottom):
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc=legend_at, fontsize=7)
+
+
 def _fig_relative_orbit_error(ds: xr.Dataset) -> Figure:
     """|relative_orbit_error| per deputy (m, log scale) against time, with the LVLH components."""
     t = _time(ds)
@@ -62,12 +72,7 @@ def _fig_relative_orbit_error(ds: xr.Dataset) -> Figure:
             bottom.plot(t, err[:, k, axis], color=color, ls=ls, lw=0.7,
                         label=f"sat {k + 1} {'xyz'[axis]}" if len(sats) < 4 else None)
     top.axhline(1.0, color="0.4", ls=":", lw=0.9, label="1 m")
-    top.set_ylabel("|formation error| [m]")
-    bottom.set_ylabel("LVLH components [m]")
-    bottom.set_xlabel(_TIME_LABEL)
-    for ax in (top, bottom):
-        ax.grid(True, alpha=0.3)
-        ax.legend(loc="upper right", fontsize=7)
+    _label_panels(top, bottom, "|formation error| [m]", "LVLH components [m]", "upper right")
     _title(fig, ds, "Formation error: true position minus the target formation's (chief's LVLH axes)")
     return fig
 
@@ -83,13 +88,9 @@ def _fig_delta_v_per_manoeuvre(ds: xr.Dataset) -> Figure:
     for k, color in zip(sats, _sat_colors(sats)):
         step = np.diff(dv[:, k], prepend=0.0)
         burn = step > 0
-        top.vlines(t[burn], 0.0, 1e3 * step[burn], color=color, lw=1.2, label=f"sat {k + 1}: {burn.sum()} manoeuvres")
+        top.vlines(t[burn], 0.0, 1e3 * step[burn], color=color, lw=1.2,
+                   label=f"sat {k + 1}: burns in {burn.sum()} record intervals")
         bottom.plot(t, 1e3 * dv[:, k], color=color, lw=1.0, label=f"sat {k + 1}")
-    top.set_ylabel("Δv per manoeuvre [mm/s]")
-    bottom.set_ylabel("cumulative Δv [mm/s]")
-    bottom.set_xlabel(_TIME_LABEL)
-    for ax in (top, bottom):
-        ax.grid(True, alpha=0.3)
-        ax.legend(loc="upper left", fontsize=7)
+    _label_panels(top, bottom, "Δv per manoeuvre [mm/s]", "cumulative Δv [mm/s]", "upper left")
     _title(fig, ds, "Manoeuvres: Δv commanded per record interval")
     return fig

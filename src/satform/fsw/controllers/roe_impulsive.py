@@ -118,12 +118,14 @@ class ROEImpulsive(Controller):
     continuous_ok: ClassVar[bool] = False
     satellite_keys: ClassVar[tuple[str, ...]] = ("target_formations",)
     records: ClassVar[dict[str, Var]] = {
-        "relative_orbit_error": Var(("sat", "axis"), "m", "true position minus the target formation's, chief's LVLH axes"),
+        "relative_orbit_error": Var(("sat", "axis"), "m",
+                                    "true position minus the target formation's, chief's LVLH axes"),
         "roe_error": Var(("sat", "roe"), "m", "a × (navigated mean ROE − target ROE)"),
         "commanded_delta_v": Var(("sat",), "m/s", "Δv the burns commanded so far"),
     }
     figures: ClassVar[tuple[FigureSpec, ...]] = (
-        FigureSpec("relative_orbit_error.png", (("relative_orbit_error", "commanded_delta_v"),), f"{_FIGURES}:_fig_relative_orbit_error"),
+        FigureSpec("relative_orbit_error.png", (("relative_orbit_error", "commanded_delta_v"),),
+                   f"{_FIGURES}:_fig_relative_orbit_error"),
         FigureSpec("delta_v_per_manoeuvre.png", (("commanded_delta_v",),), f"{_FIGURES}:_fig_delta_v_per_manoeuvre"),
     )
 
@@ -145,7 +147,7 @@ class ROEImpulsive(Controller):
             raise ValueError(f"{key}: mean ROE need the Earth's position: give an [orbit] with reference_frame = 'lvlh'")
         r_c, v_c = context.orbit.inertial_state(0.0)
         chief = osculating_to_mean(cartesian_to_elements(r_c, v_c, context.mu), J2_EARTH, R_EARTH)
-        schedules = [cls._schedule(raw, i, spec, chief, context) for i, raw in
+        schedules = [cls._schedule(raw, i, chief, context) for i, raw in
                      enumerate(context.per_satellite("target_formations"))]
         if schedules[spec.chief - 1] is not None:
             raise ValueError(f"satellites.{spec.chief}.target_formations: satellite {spec.chief} is the chief "
@@ -156,7 +158,7 @@ class ROEImpulsive(Controller):
         return cls(spec, context.design, schedules, context.mu, context.period_s, orbit_s, context.force_capacity_N)
 
     @staticmethod
-    def _schedule(formations: list[FormationTarget] | None, i: int, spec, chief: Elements, context):
+    def _schedule(formations: list[FormationTarget] | None, i: int, chief: Elements, context):
         if formations is None:
             return None
         key = f"satellites.{i + 1}.target_formations"
@@ -166,7 +168,7 @@ class ROEImpulsive(Controller):
         if starts[0] != 0.0 or np.any(np.diff(starts) <= 0):
             raise ValueError(f"{key}: start_s must begin at 0 and increase (formations fly in sequence)")
         if starts[-1] >= context.duration_s:
-            raise ValueError(f"{key}.{len(starts) - 1}.start_s: {starts[-1]:g} s is not before the end of the run")
+            raise ValueError(f"{key}.{len(starts)}.start_s: {starts[-1]:g} s is not before the end of the run")
         try:
             targets = np.array([relative_orbit_roe(f, chief, mean=True, mu=context.mu) for f in formations])
         except ValueError as err:
