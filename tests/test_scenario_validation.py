@@ -603,7 +603,8 @@ def test_wrong_type_for_a_component_key_exits_2(cls, name, cli, write_scenario, 
 SATELLITE_KEY_VALUES = {"offset_m": [1.0, 0.0, 0.0], "initial_offset_m": [0.0, 0.0, 0.0],
                         "offset_attitude_quat": [0.0, 0.0, 0.0, 1.0], "desired_mrp": [0.1, 0.0, 0.0],
                         "station_m": [0.0, 0.0, 10.0], "target_elements": [0.0] * 6, "K_r": 1.0, "K_v": 1.0,
-                        "K_omega": 1.0, "k_q": 1.0}
+                        "K_omega": 1.0, "k_q": 1.0,
+                        "target_formations": [{"start_s": 0.0, "geometry": "along_track", "separation_m": 100.0}]}
 SATELLITE_KEYS = sorted({(k, f"{c.role} {c.type_name!r}") for c in COMPONENTS for k in c.satellite_keys})
 
 
