@@ -4,5 +4,5 @@ from .. import generators  # noqa: F401
 from ..dynamics import drag, forces, torques  # noqa: F401
 from ..fsw import (actuators, attitude_sensing, estimators, faults, guidance, links, mekf, network,  # noqa: F401
                    relative_nav, sensors, shapers)
-from ..fsw.controllers import (attitude_sync, base, lqr, mean_elements, mrp_feedback, roe_impulsive,  # noqa: F401
-                               vs_tracking)
+from ..fsw.controllers import (attitude_sync, base, drag_phasing, lqr, mean_elements, mrp_feedback,  # noqa: F401
+                               roe_impulsive, vs_tracking)

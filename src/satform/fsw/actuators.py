@@ -30,7 +30,7 @@ from .thruster_fdir import FDIR, FDIRMemory
 if TYPE_CHECKING:
     import xarray as xr
 
-__all__ = ["Actuator", "IdealActuator", "Thrusters", "ReactionWheelActuator"]
+__all__ = ["Actuator", "IdealActuator", "Thrusters", "ReactionWheelActuator", "AttitudeHold"]
 
 _BODY_FORCE = {
     "body_force": Var(("sat", "axis"), "N", "applied force, body axes"),
@@ -337,6 +337,44 @@ def _cycle_force_profile(t_on: np.ndarray, th: ThrusterSet) -> tuple[np.ndarray,
         total = total + (order[..., k] - prev[..., k]) * np.linalg.norm(force, axis=-1)
         peak = np.maximum(peak, np.where(active, np.abs(force).max(axis=-1), 0.0))
     return total, peak
+
+
+# =============================================================================== attitude hold
+class AttitudeHoldSpec(Strict):
+    """An attitude held kinematically: each satellite's body takes, at each sample, the attitude
+    the controller asks for (relative to the reference frame) and turns with the frame until
+    the next; its rotation is not integrated (no torque, no slew). For studies where the
+    attitude only selects a configuration (a drag area), over times far longer than a slew."""
+
+    type: Literal["attitude_hold"]
+
+
+@register
+class AttitudeHold(Actuator):
+    """Holds the commanded attitude (``Command.extras["attitude"]``, quaternion relative to the
+    frame, (..., N, 4)); before the first command, the satellites' initial attitudes."""
+
+    type_name: ClassVar[str] = "attitude_hold"
+    Spec: ClassVar[type] = AttitudeHoldSpec
+    delivers: ClassVar[tuple[str, ...]] = ("attitude",)
+    continuous_ok: ClassVar[bool] = False
+
+    def __init__(self, initial: np.ndarray):
+        self.initial = initial
+
+    @classmethod
+    def build(cls, spec, context) -> "AttitudeHold":
+        return cls(attitude_quaternion(context.initial.attitude))
+
+    def initial_memory(self) -> np.ndarray:
+        return self.initial
+
+    def actuate(self, t, nav, command, memory, signals) -> np.ndarray:
+        q = command.extras.get("attitude")
+        return memory if q is None else np.array(q, dtype=float)
+
+    def output(self, t_in_cycle: float, memory: np.ndarray) -> Output:
+        return Output(attitude=memory)
 
 
 # =============================================================================== reaction wheels

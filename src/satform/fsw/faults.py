@@ -140,7 +140,8 @@ class ActuatorOutage(WindowFault):
             inputs = {k: self._scale(v, self.torque_scale) for k, v in inputs.items()}
         return Output(force_body=self._scale(out.force_body, self.force_scale),
                       force_ref=self._scale(out.force_ref, self.force_scale),
-                      torque=self._scale(out.torque, self.torque_scale), device_inputs=inputs)
+                      torque=self._scale(out.torque, self.torque_scale), device_inputs=inputs,
+                      attitude=out.attitude)  # a held attitude stays held
 
 
 class ThrusterStuckSpec(FaultWindowSpec):

@@ -44,6 +44,7 @@ class Commands:
     torque_Nm: np.ndarray
     extra_dot: np.ndarray
     device_inputs: dict | None = None
+    attitude: np.ndarray | None = None  # held kinematically (quaternion relative to the frame)
 
 
 @dataclass
@@ -229,7 +230,7 @@ class FlightSoftware:
         else:
             force = np.zeros_like(s.velocity)
         torque = out.torque if out.torque is not None else np.zeros_like(s.angular_velocity)
-        return Commands(force, torque, state_dot, out.device_inputs)
+        return Commands(force, torque, state_dot, out.device_inputs, out.attitude)
 
     def breakpoints(self) -> list[float]:
         return sorted({t for c in self.components for t in c.breakpoints()})

@@ -92,13 +92,16 @@ class Output:
 
     ``force_body`` (N, body axes, turned into the reference frame with the true attitude by the
     model) or ``force_ref`` (N, reference frame: the idealized continuous case), ``torque``
-    (N·m, body axes), and ``device_inputs`` (block name → input, e.g. wheel motor torques).
+    (N·m, body axes), ``device_inputs`` (block name → input, e.g. wheel motor torques), and
+    ``attitude``: an attitude held kinematically (quaternion of the body relative to the
+    reference frame, (..., N, 4)) — the plant's attitude is then this one, not integrated.
     """
 
     force_body: np.ndarray | None = None
     force_ref: np.ndarray | None = None
     torque: np.ndarray | None = None
     device_inputs: dict | None = None
+    attitude: np.ndarray | None = None
 
 
 @dataclass

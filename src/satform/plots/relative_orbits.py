@@ -12,7 +12,7 @@ from matplotlib.figure import Figure
 
 from .common import _TIME_LABEL, _new_figure, _sat_colors, _time, _title
 
-__all__ = ["_fig_relative_orbit", "_fig_relative_orbit_error", "_fig_delta_v_per_manoeuvre"]
+__all__ = ["_fig_relative_orbit", "_fig_relative_orbit_error", "_fig_delta_v_per_manoeuvre", "_fig_drag_phasing"]
 
 
 def _fig_relative_orbit(ds: xr.Dataset) -> Figure:
@@ -93,4 +93,27 @@ def _fig_delta_v_per_manoeuvre(ds: xr.Dataset) -> Figure:
         bottom.plot(t, 1e3 * dv[:, k], color=color, lw=1.0, label=f"sat {k + 1}")
     _label_panels(top, bottom, "Δv per manoeuvre [mm/s]", "cumulative Δv [mm/s]", "upper left")
     _title(fig, ds, "Manoeuvres: Δv commanded per record interval")
+    return fig
+
+
+def _fig_drag_phasing(ds: xr.Dataset) -> Figure:
+    """Each satellite's phase error to its slot (deg) over days, and the attitude it flies
+    (a bar where it flies high drag)."""
+    days = _time(ds) / 86400.0
+    err = ds["phase_error_deg"].values
+    high = ds["high_drag"].values > 0.5
+    sats = list(range(err.shape[1]))
+    fig = _new_figure(9.0, 6.5)
+    top, bottom = fig.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": [2.2, 1.0]})
+    for k, color in zip(sats, _sat_colors(sats)):
+        top.plot(days, err[:, k], color=color, lw=1.0, label=f"sat {k + 1}")
+        bottom.fill_between(days, k + 0.6, k + 1.4, where=high[:, k], color=color, step="post", lw=0)
+    top.axhline(0.0, color="0.4", lw=0.8)
+    top.set_ylabel("phase error to the slot [deg]")
+    bottom.set_ylabel("high drag (satellite)")
+    bottom.set_xlabel("time [days]")
+    bottom.set_yticks([k + 1 for k in sats])
+    top.grid(True, alpha=0.3)
+    top.legend(loc="upper right", fontsize=7, ncol=2)
+    _title(fig, ds, "Differential-drag phasing")
     return fig

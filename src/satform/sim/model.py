@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from ..attitude import mrp_from_quat, quat_conjugate, quat_rotate
 from ..dynamics.plant import Plant, PlantState
 
 __all__ = ["FormationModel"]
@@ -30,6 +31,7 @@ class FormationModel:
         self.fsw = fsw
         self._x0_plant = plant.join(initial)
         self.fsw_period_s = fsw.period_s
+        self._holds_attitude = "attitude" in getattr(getattr(fsw, "actuator", None), "delivers", ())
         self.record_variables = None if record_variables is None else frozenset(record_variables) | {"position"}
 
     @property
@@ -53,6 +55,9 @@ class FormationModel:
 
     def sample(self, t: float, x: np.ndarray, memory: Any) -> Any:
         s, extra = self.split(x)
+        held = self.hold(t, memory) if self._holds_attitude and memory is not None else None
+        if held is not None and held.attitude is not None:  # the attitude held over the last period
+            s = self._held_attitude(t, s, held.attitude)
         return self.fsw.sample(t, s, extra, memory)
 
     def hold(self, t_step: float, memory: Any) -> Any:
@@ -65,8 +70,23 @@ class FormationModel:
     def derivative(self, t: float, x: np.ndarray, held: Any) -> np.ndarray:
         s, extra = self.split(x)
         cmd = self.fsw.commands(t, s, extra, held)
-        ds = self.plant.join(self.plant.derivative(t, s, cmd.force_N, cmd.torque_Nm, cmd.device_inputs))
+        if cmd.attitude is None:
+            ds = self.plant.derivative(t, s, cmd.force_N, cmd.torque_Nm, cmd.device_inputs)
+        else:  # attitude held kinematically: the state's attitude blocks stand still, unused
+            ds = self.plant.derivative(t, self._held_attitude(t, s, cmd.attitude), cmd.force_N, cmd.torque_Nm,
+                                       cmd.device_inputs)
+            ds = ds._replace(attitude=np.zeros_like(ds.attitude), angular_velocity=np.zeros_like(ds.angular_velocity))
+        ds = self.plant.join(ds)
         return np.concatenate([ds, cmd.extra_dot], axis=-1) if self.fsw.extra_size else ds
+
+    def _held_attitude(self, t: float, s: PlantState, q: np.ndarray) -> PlantState:
+        """The state with the attitude an actuator holds kinematically (quaternion relative to
+        the frame) and the body turning with the frame (ω = the frame's rate, body axes)."""
+        q = np.broadcast_to(q, s.position.shape[:-1] + (4,))
+        rate = self.plant.frame.rate_at(t)
+        w = np.zeros(s.position.shape) if rate is None else quat_rotate(quat_conjugate(q), np.broadcast_to(rate, s.position.shape))
+        attitude = q if self.plant.attitude_parameters == "quaternion" else mrp_from_quat(q)
+        return s._replace(attitude=np.array(attitude, dtype=float), angular_velocity=w)
 
     def breakpoints(self) -> list[float]:
         return sorted(set(self.fsw.breakpoints()))
@@ -116,6 +136,8 @@ class FormationModel:
     def record(self, t: float, x: np.ndarray, memory: Any, held: Any) -> dict[str, np.ndarray]:
         s, extra = self.split(x)
         cmd = self.fsw.commands(t, s, extra, held)
+        if cmd.attitude is not None:
+            s = self._held_attitude(t, s, cmd.attitude)
         torque = np.broadcast_to(cmd.torque_Nm, s.angular_velocity.shape)
         row = {
             "position": s.position.copy(),
