@@ -15,8 +15,11 @@ time-optimal switching curve of the double integrator ë = ±α,
     s_i = e_i + ė_i |ė_i| / (2α),
 
 selects the **high-drag** attitude where s_i < 0 (behind, or not closing fast enough) and the
-**low-drag** one where s_i > 0; a satellite within ``tolerance_deg`` of its slot and moving
-slower than it can stop within it flies low drag. The attitudes (``low_drag_attitude_quat``,
+**low-drag** one where s_i > 0. Sliding along s = 0 the flock converges (the law acts on errors
+relative to the flock's mean, so a satellite that cannot brake by itself is caught by the others);
+a satellite within a twentieth of ``tolerance_deg`` of its slot that drifts less than that in 100
+days is *held*: it flies low drag and no longer switches. (Holding already within the whole
+tolerance, with a rate it could stop within it, left a ±2° limit cycle: 5.4 % gap error.) The attitudes (``low_drag_attitude_quat``,
 ``high_drag_attitude_quat``) are relative to each satellite's own LVLH frame — a flock spread
 around its orbit is not aligned with the reference's — and are held kinematically by the
 ``attitude_hold`` actuator; the drag of ``[[environment.forces]] type = "drag"`` with ``faces`` turns them into
@@ -46,6 +49,8 @@ from ..signals import Command, attitude_quaternion
 from .base import Controller
 
 __all__ = ["DragPhasingSpec", "DragPhasing"]
+
+HOLD_S = 100 * 86400.0  # a held satellite drifts less than a twentieth of the tolerance in this time
 
 
 class DragPhasingSpec(Strict):
@@ -157,8 +162,9 @@ class DragPhasing(Controller):
         own = self._own_lvlh(t, nav)
         alpha = self._authority(t, nav, own)
         s = error + rate * np.abs(rate) / (2 * alpha)
-        settled = (np.abs(error) < self.tolerance) & (rate ** 2 / (2 * alpha) < self.tolerance)
-        memory.error, memory.high = error, (s < 0) & ~settled
+        band = self.tolerance / 20
+        held = (np.abs(error) < band) & (np.abs(rate) * HOLD_S < band)
+        memory.error, memory.high = error, (s < 0) & ~held
         q = quat_multiply(own, np.where(memory.high[:, None], self.high, self.low))
         return Command(None, None, attitude_quaternion(nav.attitude), extras={"attitude": q}), memory
 
