@@ -103,3 +103,13 @@ def test_drag_phasing_spreads_the_flock_to_equal_spacing():
     assert m["spacing_error_max_pct"] <= 5.0
     assert len(m["final_gaps_deg"]) == 8 and sum(m["final_gaps_deg"]) == pytest.approx(360.0)
     assert (result.dataset.high_drag.values > 0.5).any(axis=0).all()  # every one has switched
+
+
+def test_the_report_and_the_figure_show_the_phasing(two_days, tmp_path):
+    """The report gets the phase-error and attitude panels; the figure is drawn."""
+    from satform.plots.relative_orbits import _fig_drag_phasing
+    from satform.report.timeseries import timeseries_figures
+    names = [n for n, _ in timeseries_figures(two_days.dataset, two_days.summary)]
+    assert "phase-error" in names and "high-drag" in names
+    _fig_drag_phasing(two_days.dataset).savefig(tmp_path / "p.png")
+    assert (tmp_path / "p.png").stat().st_size > 10_000

@@ -150,6 +150,28 @@ def test_a_thruster_pulse_that_ends_inside_an_integrator_step_is_integrated_exac
     assert result.summary["metrics"]["delta_v_m_s"][0] == pytest.approx(0.01 * 0.12 / 6.5, rel=1e-12)
 
 
+def test_a_short_formation_keeping_run_reports_its_error_and_manoeuvres(tmp_path):
+    """An hour of the 1000 m along-track formation: the records, the per-formation metrics, the
+    report panels and both figures."""
+    from satform.plots.relative_orbits import _fig_delta_v_per_manoeuvre, _fig_relative_orbit_error
+    from satform.report.timeseries import timeseries_figures
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ScenarioWarning)
+        result = satform.simulate(satform.load_scenario("canx45-formations", [
+            "duration_s=3600.0", "satellites.2.target_formations=[{start_s=0.0, geometry='along_track', "
+            "separation_m=-1000.0, j2_invariant=true}]"]))
+    ds, m = result.dataset, result.summary["metrics"]
+    assert ds["relative_orbit_error"].shape == (len(ds.time), 2, 3)
+    assert np.isnan(ds["relative_orbit_error"].values[:, 0]).all()  # the chief
+    assert np.linalg.norm(ds["relative_orbit_error"].values[:, 1], axis=-1).max() < 5.0
+    assert m["manoeuvres"][1] >= 1 and m["formation1_delta_v_m_s"][1] > 0.0
+    assert m["formation1_error_rms_m"] == [None, None]  # an hour is inside the 2-orbit reconfiguration
+    names = [n for n, _ in timeseries_figures(ds, result.summary)]
+    assert {"relative-orbit-error", "commanded-delta-v", "mean-roe-e", "mean-roe-i"} <= set(names)
+    for draw in (_fig_relative_orbit_error, _fig_delta_v_per_manoeuvre):
+        draw(ds).savefig(tmp_path / "f.png")
+
+
 @pytest.mark.slow
 def test_canx45_formations_meets_canx45s_bar():
     """The built-in: four formations in sequence on a relative-GNSS EKF with J2 and differential

@@ -64,6 +64,9 @@ def timeseries_figures(dataset: xr.Dataset, summary: Mapping[str, Any], componen
     attitude_run = "tracking_error_mrp" in dataset or "k_omega" in dataset
     panels = _ATTITUDE_PANELS if attitude_run else _FORMATION_PANELS
     built_in = [item for panel in panels for item in panel(dataset, summary)]
+    if "mean_roe" in dataset:  # a formation started from relative orbit elements
+        from .orbits import panel_mean_roe
+        built_in += panel_mean_roe(dataset, summary)
     return built_in + _component_panels(dataset, summary, components)
 
 
@@ -278,8 +281,8 @@ _ATTITUDE_PANELS: tuple[Panel, ...] = (
 )
 
 
-def _components_figure(ds: xr.Dataset, name: str, title: str, unit: str) -> dict:
-    """Three stacked plots (x, y, z) of a (time, sat, axis) variable, a line per satellite."""
+def _components_figure(ds: xr.Dataset, name: str, title: str, unit: str, labels=("x", "y", "z")) -> dict:
+    """Three stacked plots (``labels``: x, y, z) of a (time, sat, axis) variable, a line per satellite."""
     idx = _series_indices(ds)
     values = _drawn(ds, name)
     traces = [
@@ -297,7 +300,7 @@ def _components_figure(ds: xr.Dataset, name: str, title: str, unit: str) -> dict
         for row in range(3)
     ]
     layout = _series_layout(_title(title, ds), height=520)
-    for row, comp in enumerate("xyz"):
+    for row, comp in enumerate(labels):
         top = 1.0 - row / 3.0
         key = "yaxis" if row == 0 else f"yaxis{row + 1}"
         layout[key] = {

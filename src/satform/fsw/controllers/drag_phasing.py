@@ -99,7 +99,11 @@ class DragPhasing(Controller):
         "high_drag": Var(("sat",), "1", "1 where the high-drag attitude is flown"),
     }
     figures: ClassVar[tuple[FigureSpec, ...]] = (
-        FigureSpec("drag_phasing.png", (("phase_error_deg", "high_drag"),), "satform.plots.relative_orbits:_fig_drag_phasing"),
+        FigureSpec("drag_phasing.png", (("phase_error_deg", "high_drag"),),
+                   "satform.plots.relative_orbits:_fig_drag_phasing"),
+    )
+    panels: ClassVar[tuple[FigureSpec, ...]] = (
+        FigureSpec("drag-phasing", (("phase_error_deg", "high_drag"),), "satform.report.orbits:panel_drag_phasing"),
     )
 
     def __init__(self, spec: DragPhasingSpec, design, drag, mu: float):

@@ -128,6 +128,10 @@ class ROEImpulsive(Controller):
                    f"{_FIGURES}:_fig_relative_orbit_error"),
         FigureSpec("delta_v_per_manoeuvre.png", (("commanded_delta_v",),), f"{_FIGURES}:_fig_delta_v_per_manoeuvre"),
     )
+    panels: ClassVar[tuple[FigureSpec, ...]] = (
+        FigureSpec("roe-control", (("relative_orbit_error", "commanded_delta_v"),),
+                   "satform.report.orbits:panel_roe_control"),
+    )
 
     def __init__(self, spec: ROEImpulsiveSpec, design, schedules, mu: float, period_s: float, orbit_s: float,
                  capacity):
