@@ -179,16 +179,25 @@ class PropagatedChief:
         return self._perturbing(*self._state(float(t_s)), kinds)
 
     def lvlh_rate_at(self, t_s: float) -> np.ndarray:
-        """[0, −|h|/r², −r a_N/|h|] (rad/s), LVLH axes."""
-        r, v = self._state(float(t_s))
+        """[0, −|h|/r², −r a_N/|h|] (rad/s), LVLH axes (read-only: kept for the instant's
+        other calls — a filter's Jacobian asks for one instant a dozen times)."""
+        return self._rate(float(t_s))
+
+    @lru_cache(maxsize=64)
+    def _rate(self, t_s: float) -> np.ndarray:
+        r, v = self._state(t_s)
         h = np.cross(r, v)
         hn, rn = np.linalg.norm(h), np.linalg.norm(r)
         a_n = float(self.perturbation(t_s) @ h) / hn
-        return np.array([0.0, -hn / rn ** 2, -rn * a_n / hn])
+        return _read_only(np.array([0.0, -hn / rn ** 2, -rn * a_n / hn]))
 
     def lvlh_rate_dot_at(self, t_s: float) -> np.ndarray:
+        return self._rate_dot(float(t_s))
+
+    @lru_cache(maxsize=64)
+    def _rate_dot(self, t_s: float) -> np.ndarray:
         d = self._DT_RATE_S
-        return (self.lvlh_rate_at(float(t_s) + d) - self.lvlh_rate_at(float(t_s) - d)) / (2 * d)
+        return _read_only((self._rate(t_s + d) - self._rate(t_s - d)) / (2 * d))
 
     def origin_velocity_lvlh(self, t_s: float) -> np.ndarray:
         r, v = self._state(float(t_s))
@@ -196,15 +205,24 @@ class PropagatedChief:
 
     def origin_perturbation_lvlh(self, t_s: float, kinds=("j2", "drag")) -> np.ndarray:
         """The chief's perturbing acceleration (of ``kinds``) in LVLH axes (m/s²): what the
-        satellites' own perturbations are measured against."""
-        r, v = self._state(float(t_s))
-        return lvlh_matrix(r, v).T @ self.perturbation(t_s, kinds)
+        satellites' own perturbations are measured against (read-only, kept per instant)."""
+        return self._origin_perturbation(float(t_s), tuple(kinds))
+
+    @lru_cache(maxsize=64)
+    def _origin_perturbation(self, t_s: float, kinds: tuple[str, ...]) -> np.ndarray:
+        r, v = self._state(t_s)
+        return _read_only(lvlh_matrix(r, v).T @ self.perturbation(t_s, kinds))
 
     def modelled(self, kinds) -> "ModelledChief":
         """This chief as a model that knows only the perturbations ``kinds`` sees it: the same
         motion and frame, but only those of its accelerations subtracted from the satellites'
         (a flight software that models J2 and not drag expects the chief's J2 and not its drag)."""
         return ModelledChief(self, tuple(kinds))
+
+
+def _read_only(a: np.ndarray) -> np.ndarray:
+    a.setflags(write=False)
+    return a
 
 
 class ModelledChief:
