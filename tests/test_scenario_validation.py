@@ -513,6 +513,7 @@ REQUIRED_KEYS = {
     ("sensor", "range_bearing"): {"range_sigma_m": 0.05, "angle_sigma_rad": 1e-4},
     ("sensor", "star_tracker"): {"cross_boresight_sigma_rad": 1e-5, "roll_sigma_rad": 1e-4},
     ("controller", "mean_element_feedback"): {"gains": [1.0, 1.0, 1.0, 1.0, 1.0, 1.0]},
+    ("controller", "drag_phasing"): {"high_drag_attitude_quat": [0.0, 0.7071067811865476, 0.0, 0.7071067811865476]},
 }
 COMPONENTS = list(registered())
 

@@ -37,11 +37,11 @@ from dataclasses import dataclass
 from typing import ClassVar, Literal
 
 import numpy as np
-from pydantic import Field
+from pydantic import Field, ValidationInfo, field_validator
 
 from ...attitude import quat_from_matrix, quat_multiply
 from ...components.registry import FigureSpec, Var, register
-from ...components.spec import Quat, Strict
+from ...components.spec import Quat, Strict, unit_quaternion
 from ...dynamics.plant import PlantState
 from ...orbits.analysis import frame_to_inertial
 from ...orbits.relative import lvlh_matrix
@@ -60,6 +60,11 @@ class DragPhasingSpec(Strict):
     low_drag_attitude_quat: Quat = [0.0, 0.0, 0.0, 1.0]
     high_drag_attitude_quat: Quat
     tolerance_deg: float = Field(1.0, gt=0, lt=90)
+
+    @field_validator("low_drag_attitude_quat", "high_drag_attitude_quat")
+    @classmethod
+    def _unit(cls, q, info: ValidationInfo):
+        return unit_quaternion(q, info.field_name)
 
 
 @dataclass
