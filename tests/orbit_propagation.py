@@ -30,3 +30,12 @@ def j2_propagate(states: np.ndarray, t_eval: np.ndarray, *, j2: bool = True, ext
     if sol.status != 0:
         raise RuntimeError(sol.message)
     return sol.y.T.reshape(len(t), k, 6)
+
+
+def mean_roe_of_pair(y: np.ndarray) -> tuple:
+    """The chief's mean elements and the deputy's mean ROE (6,) of inertial states (2, 6) =
+    [chief, deputy] (satform's Brouwer–Lyddane map: what the propagations are compared in)."""
+    from satform.orbits import Elements, cartesian_to_elements, osculating_to_mean, roe_from_elements
+    mean = osculating_to_mean(cartesian_to_elements(y[:, :3], y[:, 3:]))
+    chief, deputy = Elements(*(x[0] for x in mean)), Elements(*(x[1] for x in mean))
+    return chief, np.array(roe_from_elements(chief, deputy))

@@ -9,12 +9,11 @@ import warnings
 
 import numpy as np
 import pytest
-from orbit_propagation import j2_propagate
+from orbit_propagation import j2_propagate, mean_roe_of_pair
 
 import satform
 from satform.frames import R_EARTH
-from satform.orbits import (ROE, Elements, cartesian_to_elements, elements_to_cartesian, mean_motion,
-                            osculating_to_mean, roe_from_elements)
+from satform.orbits import ROE, Elements, elements_to_cartesian, mean_motion, osculating_to_mean
 from satform.orbits.design import deputy_state
 from satform.orbits.feedback import rtn_axes
 from satform.orbits.impulsive import plan_impulses
@@ -24,11 +23,6 @@ A = R_EARTH + 650e3
 CHIEF = Elements(np.float64(A), np.float64(0.001), np.radians(97.99), np.float64(0.3), np.float64(0.5),
                  np.float64(0.1))
 ORBIT_S = 2 * np.pi / float(mean_motion(A))
-
-
-def _mean_roe(y: np.ndarray) -> np.ndarray:
-    mean = osculating_to_mean(cartesian_to_elements(y[:, :3], y[:, 3:]))
-    return np.array(roe_from_elements(Elements(*(x[0] for x in mean)), Elements(*(x[1] for x in mean))))
 
 
 def test_a_reconfiguration_plan_flown_through_a_j2_propagation_lands_on_its_target():
@@ -50,7 +44,7 @@ def test_a_reconfiguration_plan_flown_through_a_j2_propagation_lands_on_its_targ
             y, t = j2_propagate(y, np.array([0.0, tk - t]))[-1], tk
         y[1, 3:] += rtn_axes(y[1, :3], y[1, 3:]).T @ dv
     y = j2_propagate(y, np.array([0.0, 2 * ORBIT_S - t]))[-1]
-    assert np.abs(_mean_roe(y) - target).max() * A < 1.0
+    assert np.abs(mean_roe_of_pair(y)[1] - target).max() * A < 1.0
     unbounded = plan_impulses(chief_mean, roe0, target, times, 2 * ORBIT_S)  # the bound only costs fuel
     assert unbounded.reached and np.abs(unbounded.dv_rtn_m_s).sum() <= np.abs(plan.dv_rtn_m_s).sum() + 1e-12
 

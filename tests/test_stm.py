@@ -7,11 +7,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from orbit_propagation import j2_propagate
+from orbit_propagation import j2_propagate, mean_roe_of_pair
 
 from satform.frames import R_EARTH
 from satform.orbits import (ROE, Elements, cartesian_to_elements, elements_to_cartesian, inertial_to_lvlh,
-                            lvlh_to_inertial, osculating_to_mean, propagate_kepler, roe_from_elements)
+                            lvlh_to_inertial, osculating_to_mean, propagate_kepler)
 from satform.orbits.design import deputy_state
 from satform.orbits.feedback import rtn_axes
 from satform.orbits.reference import KeplerOrbit
@@ -74,12 +74,6 @@ CHIEF = Elements(np.float64(A), np.float64(0.001), np.radians(97.99), np.float64
                  np.float64(0.1))
 
 
-def _mean_roe(y: np.ndarray) -> tuple[Elements, np.ndarray]:
-    mean = osculating_to_mean(cartesian_to_elements(y[:, :3], y[:, 3:]))
-    chief, deputy = Elements(*(x[0] for x in mean)), Elements(*(x[1] for x in mean))
-    return chief, np.array(roe_from_elements(chief, deputy))
-
-
 def test_the_mean_roe_under_j2_match_a_numerical_j2_propagation_over_a_day():
     """A 100 m projected circular orbit with a 200 m along-track offset on CanX-4/5's orbit: one
     day of inertial J2 motion (DOP853), mean ROE through Brouwer; the secular theory predicts
@@ -88,8 +82,8 @@ def test_the_mean_roe_under_j2_match_a_numerical_j2_propagation_over_a_day():
     r_c, v_c = elements_to_cartesian(CHIEF)
     r_d, v_d, _ = deputy_state(CHIEF, roe, j2_invariant=False)
     y = j2_propagate(np.array([np.r_[r_c, v_c], np.r_[r_d, v_d]]), np.array([0.0, 86400.0]))
-    chief0, roe0 = _mean_roe(y[0])
-    _, roe1 = _mean_roe(y[1])
+    chief0, roe0 = mean_roe_of_pair(y[0])
+    _, roe1 = mean_roe_of_pair(y[1])
     _, predicted = roe_propagate(chief0, ROE(*roe0), 86400.0)
     assert np.abs(roe1 - roe0).max() * A > 2.5  # J2 did move them
     assert np.abs(np.array(predicted) - roe1).max() * A < 5e-3
@@ -111,13 +105,13 @@ def test_the_impulse_matrix_is_the_change_of_the_mean_roe_per_delta_v():
     roe = ROE(0.0, 100 / A, 50 / A, 0.0, 0.0, 100 / A)
     r_c, v_c = elements_to_cartesian(CHIEF)
     r_d, v_d, _ = deputy_state(CHIEF, roe, j2_invariant=False)
-    chief_mean, before = _mean_roe(np.array([np.r_[r_c, v_c], np.r_[r_d, v_d]]))
+    chief_mean, before = mean_roe_of_pair(np.array([np.r_[r_c, v_c], np.r_[r_d, v_d]]))
     gamma = roe_impulse_matrix(chief_mean, ROE(*before))
     axes = rtn_axes(r_d, v_d)
     for k in range(3):
         dv = np.zeros(3)
         dv[k] = 1e-3
-        _, after = _mean_roe(np.array([np.r_[r_c, v_c], np.r_[r_d, v_d + axes.T @ dv]]))
+        _, after = mean_roe_of_pair(np.array([np.r_[r_c, v_c], np.r_[r_d, v_d + axes.T @ dv]]))
         change = after - before
         np.testing.assert_allclose(change, gamma @ dv, atol=5e-3 * np.abs(change).max())
 

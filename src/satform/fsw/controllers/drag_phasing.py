@@ -44,7 +44,7 @@ from ...components.registry import FigureSpec, Var, register
 from ...components.spec import Quat, Strict, unit_quaternion
 from ...dynamics.plant import PlantState
 from ...orbits.analysis import frame_to_inertial
-from ...orbits.relative import lvlh_matrix
+from ...orbits.relative import _wrap, lvlh_matrix
 from ..signals import Command, attitude_quaternion
 from .base import Controller
 
@@ -84,10 +84,6 @@ def orbit_phase(r: np.ndarray, v: np.ndarray, mu: float) -> tuple[np.ndarray, np
     u = np.arctan2(np.einsum("ij,ij->i", h_hat, np.cross(node, r)), np.einsum("ij,ij->i", node, r))
     a = 1.0 / (2.0 / np.linalg.norm(r, axis=-1) - np.einsum("ij,ij->i", v, v) / mu)
     return u, np.sqrt(mu / a ** 3)
-
-
-def _wrap(x):
-    return (np.asarray(x) + np.pi) % (2 * np.pi) - np.pi
 
 
 @register
