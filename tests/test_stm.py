@@ -11,7 +11,7 @@ from orbit_propagation import j2_propagate, mean_roe_of_pair
 
 from satform.frames import R_EARTH
 from satform.orbits import (ROE, Elements, cartesian_to_elements, elements_to_cartesian, inertial_to_lvlh,
-                            lvlh_to_inertial, osculating_to_mean, propagate_kepler)
+                            lvlh_to_inertial, propagate_kepler)
 from satform.orbits.design import deputy_state
 from satform.orbits.feedback import rtn_axes
 from satform.orbits.reference import KeplerOrbit
