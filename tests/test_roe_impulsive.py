@@ -184,3 +184,38 @@ def test_canx45_formations_meets_canx45s_bar():
     assert m["thruster_pulses"][0] == 0 and m["thruster_pulses"][1] > 50
     commanded = sum(m[f"formation{k}_delta_v_m_s"][1] for k in range(1, 5))
     assert m["delta_v_m_s"][1] == pytest.approx(commanded, rel=0.05)  # flown vs commanded: min-pulse rounding
+
+
+KEPLER_PAIR = ["orbit={altitude_m=650e3, inclination_deg=97.99}", "environment.forces=[{type='two_body'}]",
+               "design_model.perturbations=[]",
+               "satellites.2.relative_orbit={geometry='along_track', separation_m=-1000.0}"]
+
+
+def test_without_j2_a_deputy_on_its_keplerian_target_spends_nothing():
+    """Two-body only (no J2 anywhere): a deputy 1000 m behind on the chief's orbit is on its
+    target, and the law — planning without J2, as its design model says — leaves it there
+    (before, it planned with the Earth's J2 and spent 54 mm/s in three orbits)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ScenarioWarning)
+        result = satform.simulate(satform.load_scenario("canx45-formations", KEPLER_PAIR + [
+            "duration_s=11760.0", "satellites.2.target_formations=[{start_s=0.0, geometry='along_track', "
+            "separation_m=-1000.0}]"]))
+    error = np.linalg.norm(result.dataset["relative_orbit_error"].values[:, 1], axis=-1)
+    assert error.max() < 0.2, error.max()  # navigation noise only
+    assert result.summary["metrics"]["delta_v_m_s"][1] < 1e-3
+
+
+@pytest.mark.parametrize("overrides, message", [
+    (["controller.chief=2"], "orbit.chief_satellite = 1"),
+    (["satellites.2.target_formations=[{start_s=0.0, geometry='along_track', separation_m=0.0}]"],
+     "puts the deputy on the chief"),
+    (KEPLER_PAIR + ["satellites.2.target_formations=[{start_s=0.0, geometry='along_track', separation_m=-1000.0, "
+                    "j2_invariant=true}]"], "models no J2"),
+    (["satellites.2.target_formations=[{start_s=0.0, roe=[0.0, -1000.0, 0.0, 0.0, 0.0, 0.0]}]"], "dimensionless"),
+    (["orbit.chief_satellite=2"], "starts at the frame's origin"),
+])
+def test_roe_impulsive_refusals_name_the_key(overrides, message):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ScenarioWarning)
+        with pytest.raises(ValueError, match=message):
+            satform.simulate(satform.load_scenario("canx45-formations", ["duration_s=600.0"] + overrides))

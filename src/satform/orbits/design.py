@@ -119,7 +119,8 @@ def deputy_state(chief_osculating: Elements, roe: ROE, *, j2_invariant: bool = T
 
 
 
-def relative_orbit_roe(spec, chief: Elements, *, mean: bool = False, mu: float = MU_EARTH) -> np.ndarray:
+def relative_orbit_roe(spec, chief: Elements, *, mean: bool = False, j2: float = J2_EARTH,
+                       mu: float = MU_EARTH) -> np.ndarray:
     """The ROE (6,) a relative-orbit spec gives (``roe``, or a ``geometry`` with its sizes, the
     keys of ``satellites.N.relative_orbit``) about the chief's elements. With ``mean`` (the chief's
     mean elements) and the spec's ``j2_invariant``, δa is the J2-invariant one."""
@@ -136,6 +137,6 @@ def relative_orbit_roe(spec, chief: Elements, *, mean: bool = False, mu: float =
                                  spec.along_track_m or 0.0)
     roe = np.array(roe, dtype=float)
     if mean and spec.j2_invariant:
-        deputy = j2_invariant_deputy(chief, ROE(*roe), mu=mu)
+        deputy = j2_invariant_deputy(chief, ROE(*roe), j2=j2, mu=mu)
         roe[0] = float(deputy.a_m / chief.a_m - 1.0)
     return roe

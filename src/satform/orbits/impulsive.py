@@ -23,7 +23,7 @@ import numpy as np
 from scipy.optimize import linprog, lsq_linear
 
 from ..frames import J2_EARTH, MU_EARTH, R_EARTH
-from .elements import Elements
+from .elements import Elements, _as_elements
 from .relative import ROE
 from .stm import roe_impulse_matrix, roe_propagate, roe_stm
 
@@ -70,12 +70,17 @@ def plan_impulses(chief_mean: Elements, roe0, target, times_s, t_final_s: float,
     """The minimum-fuel plan from mean ROE ``roe0`` to ``target`` at ``t_final_s`` with burns at
     ``times_s`` (s from now, each ≤ t_final_s), each RTN component within ±``max_dv_m_s``."""
     times = np.asarray(times_s, dtype=float)
-    if times.ndim != 1 or len(times) == 0:
-        raise ValueError("times_s: give at least one burn time")
+    if not (np.isfinite(t_final_s) and t_final_s > 0):
+        raise ValueError(f"t_final_s: must be a finite time > 0 (s), got {t_final_s}")
+    if times.ndim != 1 or len(times) == 0 or not np.all(np.isfinite(times)):
+        raise ValueError("times_s: give at least one finite burn time")
     if np.any(times < 0) or np.any(times > t_final_s):
         raise ValueError("times_s: burns must lie within [0, t_final_s]")
+    if not max_dv_m_s > 0:  # NaN too
+        raise ValueError(f"max_dv_m_s: must be > 0 (m/s), got {max_dv_m_s}")
     kw = {"j2": j2, "r_e": r_e, "mu": mu}
-    roe0, target = np.asarray(roe0, dtype=float), np.asarray(target, dtype=float)
+    chief_mean = _as_elements(chief_mean)
+    roe0, target = _six(roe0, "roe0"), _six(target, "target")
     a = float(chief_mean.a_m)
     free = np.array(roe_propagate(chief_mean, ROE(*roe0), t_final_s, **kw)[1])
     M = a * np.concatenate([_columns(chief_mean, roe0, float(t), t_final_s, kw) for t in times], axis=1)  # (6, 3K)
@@ -83,6 +88,13 @@ def plan_impulses(chief_mean: Elements, roe0, target, times_s, t_final_s: float,
     dv, reached = _min_fuel(M, rhs, max_dv_m_s)
     dv = dv.reshape(len(times), 3)
     return ImpulsePlan(times, dv, float(t_final_s), free + (M @ dv.ravel()) / a, target, reached)
+
+
+def _six(x, key: str) -> np.ndarray:
+    a = np.asarray(x, dtype=float)
+    if a.shape != (6,) or not np.all(np.isfinite(a)):
+        raise ValueError(f"{key}: give the six ROE (δa, δλ, δe_x, δe_y, δi_x, δi_y), finite, got {x}")
+    return a
 
 
 def _min_fuel(M: np.ndarray, rhs: np.ndarray, bound: float) -> tuple[np.ndarray, bool]:

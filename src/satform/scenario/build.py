@@ -459,6 +459,9 @@ def _flight_software(scenario: Scenario, context: BuildContext) -> FlightSoftwar
     if lost:
         raise ValueError(f"actuators type {actuator.type_name!r}: delivers no {' or '.join(lost)}, which "
                          f"{controller.describe()} commands (it would be dropped); give actuators that deliver it")
+    if "attitude" in getattr(actuator, "delivers", ()) and "attitude" not in getattr(controller, "commands", ()):
+        raise ValueError(f"actuators type {actuator.type_name!r}: holds the attitude a controller commands, and "
+                         f"{controller.describe()} commands none")
     if context.network is not None and not getattr(controller, "uses_network", False):
         raise ValueError(f"network: not read by {controller.describe()} (no component of this scenario shares "
                          "messages over it)")
@@ -515,6 +518,7 @@ def _relative_orbit_starts(scenario: Scenario, sats: _Satellites, frame) -> None
         raise ValueError(f"satellites.{wanted[0][0] + 1}.relative_orbit: read with reference_frame = 'lvlh' and an "
                          "[orbit] (the orbit it is relative to)")
     from ..orbits import ROE, cartesian_to_elements, deputy_state, elements_from_roe, elements_to_cartesian
+    from ..orbits import osculating_to_mean
     from ..orbits.design import relative_orbit_roe
     from ..orbits.analysis import inertial_to_frame
     start = getattr(frame.orbit, "start", frame.orbit)  # a propagated chief starts on its [orbit]
@@ -528,7 +532,8 @@ def _relative_orbit_starts(scenario: Scenario, sats: _Satellites, frame) -> None
             raise ValueError(f"{key}.{clash[0]}: give it or relative_orbit, not both")
         if ro.j2_invariant and not has_j2:
             raise ValueError(f"{key}.relative_orbit.j2_invariant: the scenario has no j2 force to be invariant to")
-        roe = ROE(*relative_orbit_roe(ro, chief))
+        # j2-invariant: mean ROE, so sized over the chief's mean a (as a controller's targets are)
+        roe = ROE(*relative_orbit_roe(ro, osculating_to_mean(chief) if ro.j2_invariant else chief))
         try:
             if ro.j2_invariant:  # mean ROE, through the mean elements
                 r, v, _ = deputy_state(chief, roe, mu=frame.orbit.mu)
@@ -537,6 +542,18 @@ def _relative_orbit_starts(scenario: Scenario, sats: _Satellites, frame) -> None
         except ValueError as err:
             raise ValueError(f"{key}.relative_orbit: {err}") from None
         sats.initial.position[i], sats.initial.velocity[i] = inertial_to_frame(frame, 0.0, r, v)
+
+
+def _check_chief_start(scenario: Scenario, sats: _Satellites) -> None:
+    """The propagated chief's satellite (``orbit.chief_satellite``) starts where the frame does."""
+    k = None if scenario.orbit is None else scenario.orbit.chief_satellite
+    if k is None or k > len(sats.masses):
+        return
+    p, v = sats.initial.position[..., k - 1, :], sats.initial.velocity[..., k - 1, :]
+    if np.abs(p).max() > 1e-9 or np.abs(v).max() > 1e-12:
+        raise ValueError(f"orbit.chief_satellite: satellite {k} is the chief the frame follows, so it starts at the "
+                         f"frame's origin at rest; it starts at {np.round(p, 6).tolist()} m, "
+                         f"{np.round(v, 9).tolist()} m/s")
 
 
 def build(scenario: Scenario, batch_seeds: list[int] | None = None, scenario_dir: Path | None = None) -> Build:
@@ -557,6 +574,7 @@ def build(scenario: Scenario, batch_seeds: list[int] | None = None, scenario_dir
                            mu=orbit.mu if orbit is not None else MU_EARTH)
     _initial_positions(scenario, sats, context)
     _relative_orbit_starts(scenario, sats, frame)
+    _check_chief_start(scenario, sats)
     _check_start(scenario, sats, frame)
     if scenario.swarm is not None:
         context.read.update({"offset_m"})
@@ -569,6 +587,9 @@ def build(scenario: Scenario, batch_seeds: list[int] | None = None, scenario_dir
     truth_for_design = Plant(sats.masses, sats.inertias, frame=frame, forces=forces)
     context.design = design_model(scenario.design_model, truth_for_design)
     fsw = _flight_software(scenario, context)
+    if "attitude" in getattr(fsw.actuator, "delivers", ()) and (torques or devices):
+        raise ValueError("environment.torques: not read with actuators type 'attitude_hold' (the attitude is held "
+                         "kinematically, not integrated: no torque turns it)")
     _check_read(sats, context, fsw.components)
     _check_tables_read(scenario, plant, fsw)
     _check_motion(scenario, sats, plant, fsw)

@@ -189,6 +189,9 @@ class EnvironmentSpec(Strict):
 
 
 #: the keys each relative-orbit geometry reads (satform.orbits.design)
+#: the largest |ROE| a relative orbit may have (a formation, not another orbit)
+MAX_ROE = 0.1
+
 RELATIVE_GEOMETRY_KEYS = {
     "along_track": {"separation_m"},
     "projected_circular": {"radius_m", "phase_deg"},
@@ -215,7 +218,11 @@ class RelativeOrbitSpec(Strict):
     @model_validator(mode="after")
     def _one_form(self):
         if (self.roe is None) == (self.geometry is None):
-            raise ValueError("give roe (six numbers) or a geometry by name, not both")
+            raise ValueError("give roe (six numbers) or a geometry by name, not both" if self.roe is not None else
+                             "give roe (six numbers) or a geometry by name")
+        if self.roe is not None and max(abs(x) for x in self.roe) > MAX_ROE:
+            raise ValueError(f"roe: relative orbit elements are dimensionless (metres over a): each within ±{MAX_ROE} "
+                             f"(0.1 a is some 700 km in LEO), got {self.roe}")
         sizes = {k for k in self.model_fields_set if k not in ("roe", "geometry", "j2_invariant", "start_s")}
         allowed = set() if self.geometry is None else RELATIVE_GEOMETRY_KEYS[self.geometry]
         extra = sorted(sizes - allowed)

@@ -39,7 +39,7 @@ from typing import ClassVar, Literal
 import numpy as np
 from pydantic import Field, ValidationInfo, field_validator
 
-from ...attitude import quat_from_matrix, quat_multiply
+from ...attitude import quat_conjugate, quat_from_matrix, quat_multiply, quat_rotate
 from ...components.registry import FigureSpec, Var, register
 from ...components.spec import Quat, Strict, unit_quaternion
 from ...dynamics.plant import PlantState
@@ -127,7 +127,18 @@ class DragPhasing(Controller):
                              "[design_model] perturbations = [\"drag\"] (and a drag force)")
         if drag[0].face_normals is None:
             raise ValueError(f"{key}: the drag force has a fixed area_m2, which no attitude changes: give its faces")
-        return cls(spec, context.design, drag[0], context.mu)
+        law = cls(spec, context.design, drag[0], context.mu)
+        low, high = (law.ram_area_m2(q) for q in (law.low, law.high))
+        if high <= low * (1 + 1e-9):
+            raise ValueError(f"{key}.high_drag_attitude_quat: it presents {high:.4g} m² to the flow, the low-drag "
+                             f"attitude {low:.4g} m²: the high-drag one must present more")
+        return law
+
+    def ram_area_m2(self, q: np.ndarray) -> float:
+        """The area an attitude (relative to the satellite's LVLH frame) presents to a flow along
+        its velocity (LVLH x), from the drag's faces (m²)."""
+        flow_body = quat_rotate(quat_conjugate(q), np.array([1.0, 0.0, 0.0]))
+        return float(np.sum(self.drag.face_areas * np.maximum(self.drag.face_normals @ flow_body, 0.0)))
 
     def initial_memory(self) -> PhasingMemory:
         return PhasingMemory()

@@ -5,7 +5,8 @@ of relative orbits (as ``relative_orbit``: ``roe`` or a ``geometry`` with its si
 ``j2_invariant``), each with the time it starts (``start_s``). The chief (``chief``, a satellite
 number) is not commanded.
 
-At every flight-software sample the law takes the navigation states, turns them into mean ROE
+From ``navigation_settle_s`` on (the navigation filter's first estimates are not acted on), at
+every flight-software sample the law takes the navigation states, turns them into mean ROE
 relative to the chief (Brouwer–Lyddane with J2), and
 
 * when a deputy's formation changes, plans the reconfiguration to it over
@@ -27,8 +28,10 @@ Cartesian), in the chief's own LVLH axes (m); ``roe_error`` — a (δα − δα
 (m); ``commanded_delta_v`` — the Δv commanded so far (m/s). Metrics: per formation k (from 1),
 ``formationK_error_rms_m`` and ``formationK_error_p95_m`` of |relative_orbit_error| from the end of
 its reconfiguration (start + ``reconfiguration_orbits``) to the next formation's start,
-``formationK_delta_v_m_s`` commanded from its start to the next one's, and ``manoeuvres`` (the
-number of burns).
+``formationK_delta_v_m_s`` commanded from its start to the next one's, ``manoeuvres`` (the
+number of burns commanded; the thrusters drop one shorter than half their minimum pulse) and
+``plans_unreached`` (plans whose target the burn bound put out of reach by their end: then the
+best bounded plan is flown, and the bound or the horizon is too small).
 """
 
 from __future__ import annotations
@@ -61,8 +64,9 @@ ERROR_WEIGHTS = np.array([3 * np.pi, 1.0, 2.0, 2.0, 1.0, 1.0])
 
 class ROEImpulsiveSpec(Strict):
     """See the module docstring: ``chief`` (numbered from 1), ``burns_per_orbit``,
-    ``horizon_orbits``, ``reconfiguration_orbits``, ``deadband_m``, ``replan_tolerance_m`` and
-    an optional per-burn ``max_dv_m_s``."""
+    ``horizon_orbits``, ``reconfiguration_orbits``, ``deadband_m``, ``replan_tolerance_m``, an
+    optional per-burn ``max_dv_m_s``, and ``navigation_settle_s``: no plan before this time (s),
+    while the navigation filter's first estimates settle."""
 
     type: Literal["roe_impulsive"]
     chief: int = Field(1, ge=1)
@@ -72,6 +76,7 @@ class ROEImpulsiveSpec(Strict):
     deadband_m: float = Field(0.5, gt=0)
     replan_tolerance_m: float = Field(0.25, gt=0)
     max_dv_m_s: float | None = Field(None, gt=0)
+    navigation_settle_s: float = Field(600.0, ge=0)
 
 
 @dataclass
@@ -101,6 +106,7 @@ class ROEMemory:
     delta_v_m_s: np.ndarray  # (N,) commanded so far
     burns: np.ndarray  # (N,) burns commanded
     formation_delta_v_m_s: np.ndarray  # (N, F) commanded in each formation
+    unreached: np.ndarray  # (N,) plans whose target the burn bounds put out of reach
     roe_error: np.ndarray | None = field(default=None)
 
 
@@ -134,8 +140,9 @@ class ROEImpulsive(Controller):
     )
 
     def __init__(self, spec: ROEImpulsiveSpec, design, schedules, mu: float, period_s: float, orbit_s: float,
-                 capacity):
+                 capacity, j2: float, truth_j2: float):
         self.spec, self.design, self.mu, self.period_s = spec, design, mu, period_s
+        self.j2, self.truth_j2 = j2, truth_j2  # the flight software's J2 (its design model's), the world's
         self.chief = spec.chief - 1
         self.schedules = schedules  # per satellite: None or (starts (F,), targets (F, 6))
         self.orbit_s = orbit_s
@@ -149,9 +156,16 @@ class ROEImpulsive(Controller):
             raise ValueError(f"{key}.chief: satellite {spec.chief} is not among the satellites 1..{context.n}")
         if not context.design.frame.has_earth or context.orbit is None:
             raise ValueError(f"{key}: mean ROE need the Earth's position: give an [orbit] with reference_frame = 'lvlh'")
+        chief_satellite = context.scenario.orbit.chief_satellite
+        if chief_satellite is not None and chief_satellite != spec.chief:
+            raise ValueError(f"{key}.chief: satellite {spec.chief}, but the frame follows orbit.chief_satellite = "
+                             f"{chief_satellite} unthrusted: the two must be the same satellite")
+        j2 = J2_EARTH if "j2" in {type(f).type_name for f in context.design.model.forces} else 0.0
+        truth_j2 = J2_EARTH if any(getattr(f, "type", None) == "j2" for f in context.scenario.environment.forces) \
+            else 0.0
         r_c, v_c = context.orbit.inertial_state(0.0)
-        chief = osculating_to_mean(cartesian_to_elements(r_c, v_c, context.mu), J2_EARTH, R_EARTH)
-        schedules = [cls._schedule(raw, i, chief, context) for i, raw in
+        chief = osculating_to_mean(cartesian_to_elements(r_c, v_c, context.mu), j2, R_EARTH)
+        schedules = [cls._schedule(raw, i, chief, context, j2) for i, raw in
                      enumerate(context.per_satellite("target_formations"))]
         if schedules[spec.chief - 1] is not None:
             raise ValueError(f"satellites.{spec.chief}.target_formations: satellite {spec.chief} is the chief "
@@ -159,10 +173,11 @@ class ROEImpulsive(Controller):
         if all(s is None for s in schedules):
             raise ValueError(f"{key}: no satellite gives target_formations (the formations to fly)")
         orbit_s = 2 * np.pi / float(mean_motion(chief.a_m, context.mu))
-        return cls(spec, context.design, schedules, context.mu, context.period_s, orbit_s, context.force_capacity_N)
+        return cls(spec, context.design, schedules, context.mu, context.period_s, orbit_s, context.force_capacity_N,
+                   j2, truth_j2)
 
     @staticmethod
-    def _schedule(formations: list[FormationTarget] | None, i: int, chief: Elements, context):
+    def _schedule(formations: list[FormationTarget] | None, i: int, chief: Elements, context, j2: float):
         if formations is None:
             return None
         key = f"satellites.{i + 1}.target_formations"
@@ -173,17 +188,26 @@ class ROEImpulsive(Controller):
             raise ValueError(f"{key}: start_s must begin at 0 and increase (formations fly in sequence)")
         if starts[-1] >= context.duration_s:
             raise ValueError(f"{key}.{len(starts)}.start_s: {starts[-1]:g} s is not before the end of the run")
+        for k, f in enumerate(formations):
+            if f.j2_invariant and j2 == 0.0:
+                raise ValueError(f"{key}.{k + 1}.j2_invariant: the flight software models no J2 to be invariant to "
+                                 "([design_model] perturbations = [\"j2\"], with a j2 force)")
         try:
-            targets = np.array([relative_orbit_roe(f, chief, mean=True, mu=context.mu) for f in formations])
+            targets = np.array([relative_orbit_roe(f, chief, mean=True, j2=j2, mu=context.mu) for f in formations])
         except ValueError as err:
             raise ValueError(f"{key}: {err}") from None
+        on_chief = [k + 1 for k, roe in enumerate(targets) if np.all(np.abs(roe[1:]) * chief.a_m < 1e-3)]
+        if on_chief:
+            raise ValueError(f"{key}.{on_chief[0]}: this formation puts the deputy on the chief (every ROE but δa "
+                             "is zero)")
         return starts, targets
 
     # ------------------------------------------------------------------ the law
     def initial_memory(self) -> ROEMemory:
         n = self.design.n_satellites
         n_formations = max(len(s[0]) for s in self.schedules if s is not None)
-        return ROEMemory(np.full(n, -1), [None] * n, np.zeros(n), np.zeros(n, dtype=int), np.zeros((n, n_formations)))
+        return ROEMemory(np.full(n, -1), [None] * n, np.zeros(n), np.zeros(n, dtype=int), np.zeros((n, n_formations)),
+                         np.zeros(n, dtype=int))
 
     def _max_dv(self, i: int) -> float:
         capacity = self._capacity()
@@ -193,16 +217,22 @@ class ROEImpulsive(Controller):
     def _plan(self, t: float, chief: Elements, roe: np.ndarray, target: np.ndarray, horizon_s: float, i: int) -> Plan:
         horizon_s = max(self.spacing_s, np.floor(horizon_s / self.period_s + 1e-9) * self.period_s)
         times = np.arange(0.0, horizon_s - 0.5 * self.period_s, self.spacing_s)
-        return Plan(plan_impulses(chief, roe, target, times, horizon_s, max_dv_m_s=self._max_dv(i), mu=self.mu), t)
+        plan = plan_impulses(chief, roe, target, times, horizon_s, max_dv_m_s=self._max_dv(i), j2=self.j2, mu=self.mu)
+        return Plan(plan, t)
+
+    def _formation_at(self, i: int, t: float) -> int:
+        """The index of deputy i's formation in force at t."""
+        return int(np.searchsorted(self.schedules[i][0], t + 1e-9, side="right") - 1)
 
     def _error_m(self, chief: Elements, d_roe: np.ndarray) -> float:
         return float(np.linalg.norm(ERROR_WEIGHTS * d_roe) * chief.a_m)
 
     def _steer(self, t: float, i: int, chief: Elements, roe: np.ndarray, memory: ROEMemory) -> np.ndarray | None:
         """The Δv (RTN, m/s) deputy i burns at t, planning or re-planning first where due."""
-        starts, targets = self.schedules[i]
-        k = int(np.searchsorted(starts, t + 1e-9, side="right") - 1)
-        target, plan, tol = targets[k], memory.plans[i], 1e-6 * self.period_s
+        if t < self.spec.navigation_settle_s - 1e-9:
+            return None
+        k = self._formation_at(i, t)
+        target, plan, tol = self.schedules[i][1][k], memory.plans[i], 1e-6 * self.period_s
         if k != memory.formation[i]:
             memory.formation[i] = k
             plan = self._plan(t, chief, roe, target, self.spec.reconfiguration_orbits * self.orbit_s, i)
@@ -212,9 +242,12 @@ class ROEImpulsive(Controller):
                 plan = self._plan(t, chief, roe, target, self.spec.horizon_orbits * self.orbit_s, i)
         elif plan.next < len(plan.times) and plan.times[plan.next] <= t + tol:
             left = plan.times[plan.next:] - t
-            final = predicted_roe(chief, roe, left, plan.impulses.dv_rtn_m_s[plan.next:], plan.t_final - t, mu=self.mu)
+            final = predicted_roe(chief, roe, left, plan.impulses.dv_rtn_m_s[plan.next:], plan.t_final - t, j2=self.j2,
+                                  mu=self.mu)
             if self._error_m(chief, final - target) > self.spec.replan_tolerance_m:
                 plan = self._plan(t, chief, roe, target, max(plan.t_final - t, self.spacing_s), i)
+        if plan is not None and plan is not memory.plans[i] and not plan.impulses.reached:
+            memory.unreached[i] += 1
         memory.plans[i] = plan
         if plan is None or plan.next >= len(plan.times) or plan.times[plan.next] > t + tol:
             return None
@@ -226,7 +259,7 @@ class ROEImpulsive(Controller):
         if nav.position.ndim != 2:
             raise ValueError("roe_impulsive runs one scenario at a time (no batch axis)")
         r, v = frame_to_inertial(self.design.frame, t, nav.position, nav.velocity)
-        mean = osculating_to_mean(cartesian_to_elements(r, v, self.mu), J2_EARTH, R_EARTH)
+        mean = osculating_to_mean(cartesian_to_elements(r, v, self.mu), self.j2, R_EARTH)
         c = self.chief
         chief = Elements(*(x[c] for x in mean))
         T = self.design.frame.to_inertial_matrix(t)
@@ -237,7 +270,7 @@ class ROEImpulsive(Controller):
                 continue
             roe = np.array(roe_from_elements(chief, Elements(*(x[i] for x in mean))))
             dv = self._steer(t, i, chief, roe, memory)
-            error[i] = float(chief.a_m) * (roe - schedule[1][memory.formation[i]])
+            error[i] = float(chief.a_m) * (roe - schedule[1][self._formation_at(i, t)])
             if dv is None or not np.any(dv):
                 continue
             memory.delta_v_m_s[i] += float(np.linalg.norm(dv))
@@ -254,8 +287,9 @@ class ROEImpulsive(Controller):
         """The true deputy i's position error from formation k (m), in the true chief's LVLH axes."""
         r, v = frame_to_inertial(self.design.frame, t, truth.position, truth.velocity)
         c = self.chief
-        chief_mean = osculating_to_mean(cartesian_to_elements(r[c], v[c], self.mu), J2_EARTH, R_EARTH)
-        target = osculating_from_mean(elements_from_roe(chief_mean, ROE(*self.schedules[i][1][k])), J2_EARTH, R_EARTH)
+        chief_mean = osculating_to_mean(cartesian_to_elements(r[c], v[c], self.mu), self.truth_j2, R_EARTH)
+        target = osculating_from_mean(elements_from_roe(chief_mean, ROE(*self.schedules[i][1][k])), self.truth_j2,
+                                      R_EARTH)
         r_t, _ = elements_to_cartesian(target, self.mu)
         return lvlh_matrix(r[c], v[c]).T @ (r[i] - r_t)
 
@@ -264,9 +298,8 @@ class ROEImpulsive(Controller):
         error = np.full((n, 3), np.nan)
         if memory is not None:
             for i, schedule in enumerate(self.schedules):
-                k = memory.formation[i]
-                if schedule is not None and k >= 0:
-                    error[i] = self.target_position(t, truth, i, k)
+                if schedule is not None:
+                    error[i] = self.target_position(t, truth, i, self._formation_at(i, t))
         roe_error = np.full((n, 6), np.nan) if memory is None or memory.roe_error is None else memory.roe_error
         dv = np.zeros(n) if memory is None else memory.delta_v_m_s
         return {"relative_orbit_error": error, "roe_error": np.array(roe_error, dtype=float),
@@ -278,7 +311,8 @@ class ROEImpulsive(Controller):
         t = ds.time.values
         err = np.linalg.norm(ds["relative_orbit_error"].values, axis=-1)  # (T, N)
         settle = self.spec.reconfiguration_orbits * self.orbit_s
-        out: dict = {"manoeuvres": [int(b) for b in memory.burns]}
+        out: dict = {"manoeuvres": [int(b) for b in memory.burns],
+                     "plans_unreached": [int(u) for u in memory.unreached]}
         for k in range(memory.formation_delta_v_m_s.shape[1]):
             rms, p95, spent = [], [], []
             for i, schedule in enumerate(self.schedules):
