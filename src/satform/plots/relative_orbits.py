@@ -91,7 +91,7 @@ def _fig_delta_v_per_manoeuvre(ds: xr.Dataset) -> Figure:
         top.vlines(t[burn], 0.0, 1e3 * step[burn], color=color, lw=1.2,
                    label=f"sat {k + 1}: burns in {burn.sum()} record intervals")
         bottom.plot(t, 1e3 * dv[:, k], color=color, lw=1.0, label=f"sat {k + 1}")
-    _label_panels(top, bottom, "Δv per manoeuvre [mm/s]", "cumulative Δv [mm/s]", "upper left")
+    _label_panels(top, bottom, "Δv per record interval [mm/s]", "cumulative Δv [mm/s]", "upper left")
     _title(fig, ds, "Manoeuvres: Δv commanded per record interval")
     return fig
 
