@@ -215,10 +215,13 @@ class ThrusterSet:
         """(3, K): body force (N) per unit thrust, ``F = force_matrix @ f``."""
         return self.directions.T
 
-    @property
+    @cached_property
     def torque_matrix(self) -> np.ndarray:
-        """(3, K): body torque (N·m) per unit thrust, columns ``r_k × d_k``."""
-        return np.cross(self.positions_m, self.directions).T
+        """(3, K): body torque (N·m) per unit thrust, columns ``r_k × d_k`` (read-only: kept, as
+        the plant asks for it at every derivative)."""
+        m = np.cross(self.positions_m, self.directions).T
+        m.setflags(write=False)
+        return m
 
     @property
     def wrench_matrix(self) -> np.ndarray:

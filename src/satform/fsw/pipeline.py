@@ -100,6 +100,7 @@ class FlightSoftware:
         self.sensors, self.estimator, self.guidance = tuple(sensors), estimator, guidance
         self.controller, self.shapers, self.actuator = controller, tuple(shapers), actuator
         self.faults, self.network, self.period_s = tuple(faults), network, period_s
+        self._switches = (None, None, np.zeros(0))  # the memory, sample time and switch times last seen
         self.extra_size = guidance.continuous_size if (guidance is not None and period_s is None) else 0
         if period_s is None:
             for c in self.components:
@@ -206,8 +207,13 @@ class FlightSoftware:
         1e-9 of the step of its ends is at the end."""
         if memory is None or self.period_s is None:
             return []
+        cached_memory, cached_t, times = self._switches
+        if cached_memory is not memory or cached_t != memory.t_sample:  # once per sample, not per step
+            times = memory.t_sample + self.actuator.switch_times(memory.stages.get(self.actuator.key))
+            self._switches = (memory, memory.t_sample, times)
+        if not times.size:
+            return []
         tol = 1e-9 * (t1 - t0)
-        times = memory.t_sample + self.actuator.switch_times(memory.stages.get(self.actuator.key))
         return sorted(float(x) for x in times if t0 + tol < x < t1 - tol)
 
     def commands(self, t: float, s: PlantState, extra: np.ndarray, held: Output | None) -> Commands:
