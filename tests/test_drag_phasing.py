@@ -87,6 +87,10 @@ def test_orbit_phase_is_the_argument_of_latitude_and_the_mean_motion():
     (["environment.forces=[{type='two_body'}, {type='drag', area_m2=0.05}]"], "give its faces"),
     (["actuators={type='ideal'}"], "delivers no attitude"),
     (["controller.tolerance_deg=0.0"], "tolerance_deg"),
+    (["controller.high_drag_attitude_quat=[0.0, 0.0, 0.0, 1.0]"], "must present more"),
+    (["controller.high_drag_attitude_quat=[0.0, 0.0, 0.0, 0.0]"], "non-zero"),
+    (["controller={type='none'}"], "commands none"),
+    (["environment.torques=[{type='gravity_gradient'}]"], "held kinematically"),
 ])
 def test_refusals_name_the_key(overrides, message):
     with pytest.raises(ValueError, match=message):
@@ -113,14 +117,3 @@ def test_the_report_and_the_figure_show_the_phasing(two_days, tmp_path):
     assert "phase-error" in names and "high-drag" in names
     _fig_drag_phasing(two_days.dataset).savefig(tmp_path / "p.png")
     assert (tmp_path / "p.png").stat().st_size > 10_000
-
-
-@pytest.mark.parametrize("overrides, message", [
-    (["controller.high_drag_attitude_quat=[0.0, 0.0, 0.0, 1.0]"], "must present more"),
-    (["controller.high_drag_attitude_quat=[0.0, 0.0, 0.0, 0.0]"], "non-zero"),
-    (["controller={type='none'}"], "commands none"),
-    (["environment.torques=[{type='gravity_gradient'}]"], "held kinematically"),
-])
-def test_attitude_hold_and_phasing_refusals(overrides, message):
-    with pytest.raises(ValueError, match=message):
-        _run("duration_s=3600.0", "record_interval_s=1800.0", *overrides)

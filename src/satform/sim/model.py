@@ -84,7 +84,8 @@ class FormationModel:
         the frame) and the body turning with the frame (ω = the frame's rate, body axes)."""
         q = np.broadcast_to(q, s.position.shape[:-1] + (4,))
         rate = self.plant.frame.rate_at(t)
-        w = np.zeros(s.position.shape) if rate is None else quat_rotate(quat_conjugate(q), np.broadcast_to(rate, s.position.shape))
+        w = np.zeros(s.position.shape) if rate is None else \
+            quat_rotate(quat_conjugate(q), np.broadcast_to(rate, s.position.shape))
         attitude = q if self.plant.attitude_parameters == "quaternion" else mrp_from_quat(q)
         return s._replace(attitude=np.array(attitude, dtype=float), angular_velocity=w)
 
