@@ -442,3 +442,56 @@ class ConstantSpinUp(TorqueModel):
         tau = np.zeros_like(s.angular_velocity)
         tau[..., 2] = 0.2
         return tau
+
+
+def _module_level_imports(module: str) -> set[str]:
+    """The satform modules that ``module`` imports when it is first imported (static: its
+    top-level ``import`` statements, those under ``if TYPE_CHECKING`` left out)."""
+    import ast
+    import importlib.util
+
+    spec = importlib.util.find_spec(module)
+    tree = ast.parse(Path(spec.origin).read_text())
+    package = module if spec.submodule_search_locations else module.rpartition(".")[0]
+    found = set()
+    for node in tree.body:
+        if isinstance(node, ast.ImportFrom):
+            base = importlib.util.resolve_name("." * node.level + (node.module or ""), package) \
+                if node.level else node.module
+            names = [f"{base}.{alias.name}" for alias in node.names]
+            found |= {n for n in [base, *names] if importlib.util.find_spec(n.rpartition(".")[0] or n)
+                      and n.startswith("satform") and _is_module(n)}
+        elif isinstance(node, ast.Import):
+            found |= {alias.name for alias in node.names if alias.name.startswith("satform")}
+    return found
+
+
+def _is_module(name: str) -> bool:
+    import importlib.util
+
+    try:
+        return importlib.util.find_spec(name) is not None
+    except ModuleNotFoundError:
+        return False
+
+
+def test_built_in_components_do_not_import_the_schema_at_import_time():
+    """The schema builds its component unions from the registry, which imports every built-in
+    component module: one of them importing the schema back is a circular import, which some
+    pydantic versions (2.13) turn into an ImportError when ``satform`` is imported."""
+    importer = {"satform.components.builtin": None}
+    todo = ["satform.components.builtin"]
+    while todo:
+        module = todo.pop()
+        # the top-level package is being imported already when the registry loads the built-ins
+        for imported in _module_level_imports(module) - set(importer) - {"satform"}:
+            importer[imported] = module
+            todo.append(imported)
+    schema_side = {"satform.scenario", "satform.scenario.schema", "satform.scenario.loader"}
+    chains = []
+    for module in sorted(schema_side & set(importer)):
+        chain = [module]
+        while importer[chain[-1]] is not None:
+            chain.append(importer[chain[-1]])
+        chains.append(" <- ".join(chain))
+    assert not chains, chains

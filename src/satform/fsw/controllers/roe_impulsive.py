@@ -37,7 +37,7 @@ best bounded plan is flown, and the bound or the horizon is too small).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import ClassVar, Literal
+from typing import TYPE_CHECKING, ClassVar, Literal
 
 import numpy as np
 from pydantic import Field
@@ -52,9 +52,11 @@ from ...orbits.feedback import rtn_axes
 from ...orbits.impulsive import ImpulsePlan, plan_impulses, predicted_roe
 from ...orbits.mean_elements import osculating_from_mean, osculating_to_mean
 from ...orbits.relative import ROE, elements_from_roe, lvlh_matrix, roe_from_elements
-from ...scenario.schema import FormationTarget
 from ..signals import Command, attitude_quaternion
 from .base import Controller
+
+if TYPE_CHECKING:  # the schema imports the registry, which imports this module
+    from ...scenario.schema import FormationTarget
 
 __all__ = ["ROEImpulsiveSpec", "ROEImpulsive"]
 
