@@ -41,7 +41,26 @@ BASES = {
         "controller": {"type": "adaptive_sync", "k_q": 50.0, "epsilon_fraction": 0.9},
         "shapers": [{"type": "saturation", "torque_Nm": 2.0, "mode": "scale"}],
         "satellites": [{k: v for k, v in s.items()} for s in _SATS]},
+    "plant": {  # three SPHERES moving with a moving virtual structure, thrusters cut RK4 steps
+        "name": "plant", "duration_s": 4.0, "record_interval_s": 0.1, "reference_frame": "lvlh",
+        "integrator": {"method": "rk4", "step_s": 0.01}, "flight_software": {"period_s": 1.0},
+        "orbit": {"altitude_m": 400e3, "inclination_deg": 51.6},
+        "environment": {"forces": [{"type": "two_body"}]},
+        "sensors": [{"type": "ideal", "channels": ["position", "velocity"]},
+                    {"type": "attitude_rate", "attitude_sigma_mrp": 1e-3, "rate_sigma_deg_s": 0.01}],
+        "actuators": {"type": "thrusters", "layout": "spheres"},
+        "guidance": {"type": "virtual_structure", "initial": {"position_m": [0.0, 0.0, 0.0]},
+                     "goal": {"position_m": [0.5, -0.3, 0.2]}},
+        "controller": {"type": "vs_tracking", "K_r": 0.03, "K_v": 0.35, "k_q": 0.0072, "K_omega": 0.0135},
+        "shapers": [{"type": "collision_avoidance", "gain": 0.2, "d_margin_m": 0.3, "variant": "rotated"}],
+        "satellite_defaults": {"vehicle": "spheres"},
+        "satellites": [{"initial_offset_m": [-0.8, 0.0, 0.0], "offset_m": [0.0, 0.0, 0.6],
+                        "angular_velocity_rad_s": [0.01, -0.02, 0.015]},
+                       {"initial_offset_m": [0.0, 0.1, 0.0], "offset_m": [0.0, 0.6, 0.0]},
+                       {"initial_offset_m": [0.8, 0.0, 0.1], "offset_m": [0.6, 0.0, 0.0]}]},
 }
+#: What the engine's statistics name each kernel.
+KERNEL_STAT = {"rigid_bodies": "numba", "attitude_sync": "numba", "plant": "numba-plant"}
 
 #: The example table of every component with a compiled form (a new compiled component needs one).
 EXAMPLES = {
@@ -58,6 +77,16 @@ EXAMPLES = {
     ("controller", "pd_consensus"): {"type": "pd_consensus", "k_q": 30.0, "k_omega": 20.0},
     ("shaper", "saturation"): {"type": "saturation", "torque_Nm": 0.02},
     ("actuator", "ideal"): {"type": "ideal"},
+    ("actuator", "thrusters"): {"type": "thrusters", "layout": "spheres", "min_pulse_s": 0.007},  # cuts steps
+    ("force", "two_body"): {"type": "two_body"},
+    ("force", "cw"): {"type": "cw"},
+    ("fault", "actuator_outage"): {"type": "actuator_outage", "satellite": 1, "start_s": 1.25, "end_s": 2.55,
+                                   "force_scale": 0.3, "torque_scale": 0.5},
+    ("fault", "thruster_stuck"): {"type": "thruster_stuck", "satellite": 2, "thruster": 3, "mode": "open",
+                                  "start_s": 1.0, "end_s": 3.0},
+    ("fault", "sensor_fault"): {"type": "sensor_fault", "sensor": 2, "satellite": 3, "mode": "bias_jump",
+                                "bias": [1e-3, 0.0, 0.0], "start_s": 1.5},
+    ("fault", "satellite_loss"): {"type": "satellite_loss", "satellite": 2, "start_s": 1.4},
 }
 _KEY_OF_ROLE = {role: key for key, (role, _) in COMPONENT_TABLES.items()}
 
@@ -108,7 +137,7 @@ def test_compiled_form_matches_its_array_twin(cls, kernel):
     data = _with(BASES[kernel], cls.role, EXAMPLES[(cls.role, cls.type_name)])
     fast, traj_fast = _run(data, compiled=True)
     slow, traj_slow = _run(data, compiled=False)
-    assert traj_fast.stats["kernel"] == "numba" and kernel in traj_fast.stats["compiled_path"]
+    assert traj_fast.stats["kernel"] == KERNEL_STAT[kernel] and kernel in traj_fast.stats["compiled_path"]
     assert traj_slow.stats["kernel"] == "numpy"
     assert set(traj_fast.records) == set(traj_slow.records)
     np.testing.assert_array_equal(traj_fast.times, traj_slow.times)
@@ -137,15 +166,16 @@ def test_a_subclass_inherits_no_compiled_form():
     assert compiled_forms(Tweaked.__new__(Tweaked)) == frozenset()
 
 
-@pytest.mark.parametrize("change, reason", [
+@pytest.mark.parametrize("change, reason, path", [
     ({"reference_frame": "lvlh", "orbit": {"altitude_m": 500e3}, "guidance": None, "controller": {"type": "none"},
-      "shapers": [], "flight_software": {}}, "reference frame 'lvlh' has no compiled form"),
+      "shapers": [], "flight_software": {}}, "reference frame 'lvlh' has no compiled form", "numpy"),
     ({"environment": {"forces": [{"type": "constant", "acceleration_m_s2": [0.0, 0.0, 1e-3]}]}},
-     "environment.forces.1 type 'constant' has no compiled form"),
+     "environment.forces.1 type 'constant' has no compiled form", "numpy"),
+    # no whole-run kernel has the outage, the plant kernel has
     ({"faults": [{"type": "actuator_outage", "satellite": 1, "start_s": 1.0, "end_s": 2.0}]},
-     "faults.1 type 'actuator_outage' has no compiled form"),
+     "faults.1 type 'actuator_outage' has no compiled form", "numba-plant"),
 ])
-def test_a_component_without_compiled_form_sends_the_run_to_numpy(change, reason):
+def test_a_component_without_compiled_form_sends_the_run_to_numpy(change, reason, path):
     data = copy.deepcopy(BASES["rigid_bodies"])
     data.update(change)
     if data.get("guidance") is None:
@@ -153,7 +183,7 @@ def test_a_component_without_compiled_form_sends_the_run_to_numpy(change, reason
         for sat in data["satellites"]:
             sat.pop("desired_mrp")
     res, traj = _run(data, compiled=True)
-    assert traj.stats["kernel"] == "numpy"
+    assert traj.stats["kernel"] == path
     assert reason in res.summary["integrator"]["compiled_path"]
 
 

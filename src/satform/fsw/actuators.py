@@ -94,7 +94,7 @@ class IdealActuator(Actuator):
     type_name: ClassVar[str] = "ideal"
     Spec: ClassVar[type] = IdealSpec
     batchable: ClassVar[bool] = True
-    compiled: ClassVar[frozenset[str]] = frozenset({"rigid_bodies", "attitude_sync"})
+    compiled: ClassVar[frozenset[str]] = frozenset({"rigid_bodies", "attitude_sync", "plant"})
     continuous_ok: ClassVar[bool] = True
     records: ClassVar[dict[str, Var]] = _BODY_FORCE
 
@@ -174,6 +174,7 @@ class Thrusters(Actuator):
     type_name: ClassVar[str] = "thrusters"
     Spec: ClassVar[type] = ThrustersSpec
     continuous_ok: ClassVar[bool] = False
+    compiled: ClassVar[frozenset[str]] = frozenset({"plant"})  # pulses: constant between their ends
     records: ClassVar[dict[str, Var]] = {
         **_BODY_FORCE, "thruster_on_time": Var(("sat", "thruster"), "s", "on-time of each thruster in the current cycle"),
         "commanded_thruster_on_time": Var(("sat", "thruster"), "s", "on-time the allocation gave (before any stuck thruster)"),

@@ -52,6 +52,9 @@ class FaultWindowSpec(Strict):
         return self
 
 
+PLANT = frozenset({"plant"})
+
+
 class WindowFault(Component):
     """A fault of one satellite over a window: ``active(t)``, its breakpoints, and (unless it
     scales the actuators) no scaling of their output."""
@@ -102,6 +105,7 @@ class ActuatorOutage(WindowFault):
     """Scales one satellite's delivered force and torque during a window."""
 
     type_name: ClassVar[str] = "actuator_outage"
+    compiled: ClassVar[frozenset[str]] = PLANT  # its effect is constant between its breakpoints
     Spec: ClassVar[type] = ActuatorOutageSpec
     continuous_ok: ClassVar[bool] = True
     batchable: ClassVar[bool] = True
@@ -158,6 +162,7 @@ class ThrusterStuck(WindowFault):
     """One thruster stuck off or open during a window (applied by the thrusters actuator)."""
 
     type_name: ClassVar[str] = "thruster_stuck"
+    compiled: ClassVar[frozenset[str]] = PLANT  # its effect is constant between its breakpoints
     Spec: ClassVar[type] = ThrusterStuckSpec
     continuous_ok: ClassVar[bool] = False
 
@@ -213,6 +218,7 @@ class SensorFault(WindowFault):
     """A bias jump, a frozen output or a dropped output of one satellite's sensor."""
 
     type_name: ClassVar[str] = "sensor_fault"
+    compiled: ClassVar[frozenset[str]] = PLANT  # its effect is constant between its breakpoints
     Spec: ClassVar[type] = SensorFaultSpec
     continuous_ok: ClassVar[bool] = False
 
@@ -316,6 +322,7 @@ class SatelliteLoss(ActuatorOutage):
     and it sends and receives no messages."""
 
     type_name: ClassVar[str] = "satellite_loss"
+    compiled: ClassVar[frozenset[str]] = PLANT  # its effect is constant between its breakpoints
     Spec: ClassVar[type] = SatelliteLossSpec
 
     def __init__(self, n: int, satellite: int, start_s: float, end_s: float):

@@ -207,14 +207,20 @@ class FlightSoftware:
         1e-9 of the step of its ends is at the end."""
         if memory is None or self.period_s is None:
             return []
-        cached_memory, cached_t, times = self._switches
-        if cached_memory is not memory or cached_t != memory.t_sample:  # once per sample, not per step
-            times = memory.t_sample + self.actuator.switch_times(memory.stages.get(self.actuator.key))
-            self._switches = (memory, memory.t_sample, times)
+        times = self.switch_times_absolute(memory)
         if not times.size:
             return []
         tol = 1e-9 * (t1 - t0)
         return sorted(float(x) for x in times if t0 + tol < x < t1 - tol)
+
+    def switch_times_absolute(self, memory: PipelineMemory) -> np.ndarray:
+        """The times (s, from the run's start) where the actuator's held output switches in the
+        cycle that started at the last sample, sorted (computed once per sample)."""
+        cached_memory, cached_t, times = self._switches
+        if cached_memory is not memory or cached_t != memory.t_sample:
+            times = memory.t_sample + self.actuator.switch_times(memory.stages.get(self.actuator.key))
+            self._switches = (memory, memory.t_sample, times)
+        return times
 
     def commands(self, t: float, s: PlantState, extra: np.ndarray, held: Output | None) -> Commands:
         """Force (reference frame) and torque applied at t, and the continuous states' derivative."""

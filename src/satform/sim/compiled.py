@@ -95,6 +95,7 @@ def choose(model, sample_every: int):
     """The kernel that runs ``model``, or None; and the reason, in words."""
     common = frozenset(KERNELS)
     for what, forms in _forms_of_run(model):
+        forms = forms & frozenset(KERNELS)  # the whole-run kernels (the plant kernel is the engine's)
         if not forms:
             return None, f"numpy: {what} has no compiled form"
         common &= forms

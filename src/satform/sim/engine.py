@@ -91,7 +91,10 @@ def _rk4_step(model, t: float, x: np.ndarray, h: float, held) -> np.ndarray:
 
 
 def _run_rk4(model, duration_s: float, integ: RK4, record_interval_s: float,
-             progress: ProgressCallback | None) -> tuple[_Recorder, dict]:
+             progress: ProgressCallback | None, stepper=None) -> tuple[_Recorder, dict]:
+    """The fixed-step RK4 run; with a ``stepper`` (:class:`satform.sim.plant_kernel.PlantStepper`)
+    the steps between events (samples, records, the end) run in its compiled kernel, the same
+    steps cut at the same switch times."""
     h = integ.step_s
     n_steps = _whole_multiple(duration_s, h, "duration_s")
     rec_every = _whole_multiple(record_interval_s, h, "record_interval_s")
@@ -101,17 +104,26 @@ def _run_rk4(model, duration_s: float, integ: RK4, record_interval_s: float,
     memory = model.initial_memory()
     recorder = _Recorder()
     n_eval = 0
-    for k in range(n_steps + 1):
+    k = 0
+    while True:
         t = k * h
         if sample_every and k % sample_every == 0:
             memory = model.sample(t, x, memory)
-        held = model.hold(t, memory)
-        if k % rec_every == 0 or k == n_steps:  # the final state is always recorded
+        recording = k % rec_every == 0 or k == n_steps  # the final state is always recorded
+        held = model.hold(t, memory) if recording or stepper is None else None
+        if recording:
             recorder.add(t, model.record(t, x, memory, held))
             if progress is not None:
                 progress(t, duration_s)
         if k == n_steps:
             break
+        if stepper is not None:  # to the next event: a sample, a record or the end
+            k_next = min(n_steps, (k // rec_every + 1) * rec_every, (k // sample_every + 1) * sample_every)
+            n_eval += 4 * stepper.pieces_between(k, k_next, memory)
+            x = stepper.advance(x, k, k_next, memory)
+            k = k_next
+            _check_finite(x, k * h)
+            continue
         cuts = model.switch_times(t, t + h, memory) if sample_every else []
         if not cuts:
             x = model.normalize(_rk4_step(model, t, x, h, held))
@@ -123,6 +135,7 @@ def _run_rk4(model, duration_s: float, integ: RK4, record_interval_s: float,
         n_eval += 4
         if k % 64 == 0:
             _check_finite(x, t + h)
+        k += 1
     _check_finite(x, duration_s)
     return recorder, {"n_steps": n_steps, "n_derivative_evaluations": n_eval}, memory
 
@@ -223,6 +236,20 @@ def _batched_fd_jacobian(model, t: float, y: np.ndarray, shape: tuple) -> np.nda
     return ((f[1:] - f[0]) / step[:, None]).T
 
 
+def _plant_stepper(model, integ: RK4, duration_s: float):
+    """The compiled plant's stepper for ``model`` (or None) and the reason, in words."""
+    from .plant_kernel import PlantStepper
+
+    if not hasattr(model, "plant"):
+        return None, "the model has no plant"
+    why = PlantStepper.refuses(model)
+    if why is not None:
+        return None, why
+    sample_every = _whole_multiple(model.fsw_period_s, integ.step_s, "the flight-software period")
+    return PlantStepper(model, integ.step_s, sample_every), \
+        "numba plant kernel: the plant between samples compiled, the flight software in Python"
+
+
 def run_model(model, duration_s: float, *, integrator: RK4 | Stiff, record_interval_s: float,
               progress: ProgressCallback | None = None, compiled: bool = True) -> Trajectory:
     """Advance ``model`` from t = 0 to ``duration_s`` and record it every ``record_interval_s``.
@@ -247,14 +274,19 @@ def run_model(model, duration_s: float, *, integrator: RK4 | Stiff, record_inter
     if out is not None:
         times, records, stats, memory = out
     else:
+        stepper = None
+        if isinstance(integrator, RK4) and compiled and integrator.compiled:
+            stepper, plant_reason = _plant_stepper(model, integrator, duration_s)
+            reason = f"{plant_reason}; no whole-run kernel: {reason.removeprefix('numpy: ')}" if stepper is not None \
+                else f"{reason}; plant kernel: {plant_reason}"
         if isinstance(integrator, RK4):
-            recorder, stats, memory = _run_rk4(model, duration_s, integrator, record_interval_s, progress)
+            recorder, stats, memory = _run_rk4(model, duration_s, integrator, record_interval_s, progress, stepper)
         elif isinstance(integrator, Stiff):
             recorder, stats, memory = _run_stiff(model, duration_s, integrator, record_interval_s, progress)
         else:
             raise TypeError(f"unknown integrator {integrator!r}")
         times, records = recorder.stack()
-        stats["kernel"] = "numpy"
+        stats["kernel"] = "numpy" if stepper is None else "numba-plant"
     stats["compiled_path"] = reason
     wall = _time.perf_counter() - start
     return Trajectory(times, records, integrator.describe(), stats, wall, memory)

@@ -1,0 +1,400 @@
+"""The compiled plant: rigid-body dynamics between flight-software events in numba, the flight
+software in Python (the ``plant`` compiled form).
+
+Sampled flight software holds its actuators' output over a cycle, and that output changes only
+where the actuators switch (a thruster pulse ends) or where a component has a breakpoint (a fault
+window opens): between those times the plant is an ODE with constant inputs. This kernel
+integrates it there — the engine's fixed-step RK4, steps cut at the switch times exactly as
+:func:`satform.sim.engine._run_rk4` cuts them — while sensors, estimators, guidance, controllers,
+shapers and the actuators' own logic run in Python at each sample, whatever they are (a user's
+class included). Unlike the whole-run kernels (:mod:`satform.sim.kernels`), it assumes nothing of
+the flight software beyond the sample/hold protocol.
+
+Deny by default (DESIGN part C): the plant path runs when the frame, every force model and torque
+model (none, here) and every device (none) declare the ``plant`` form, and so do the actuators and
+every fault (declaring it says their held output is constant between the switch times and the
+breakpoints, and is a force and torque — no device input, no held attitude).
+
+The derivative mirrors :meth:`satform.dynamics.plant.Plant.derivative` operation for operation
+(frame terms, forces, Euler's equation, kinematics) so the two paths agree to round-off
+(``tests/test_plant_kernel.py``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+__all__ = ["KERNEL", "PlantStepper", "advance_pieces"]
+
+KERNEL = "plant"
+
+FORCE_TWO_BODY = 1  # g(r) − g(r₀), or g(r) where the frame's origin is the Earth's centre
+FORCE_CW = 2  # −n² (s − 3 (s·r̂₀) r̂₀)
+
+
+# --------------------------------------------------------------------------- scalar pieces
+@njit(cache=True, inline="always")
+def _gravity(v0, v1, v2, mu, out):
+    """``−μ v / |v|³`` into out (3,); mirrors frames.two_body_acceleration."""
+    rn = math.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
+    c = math.pow(rn, 3.0)
+    out[0] = -mu * v0 / c
+    out[1] = -mu * v1 / c
+    out[2] = -mu * v2 / c
+
+
+@njit(cache=True)
+def _specific(p, origin, has_origin, kinds, mus, acc, g, g0):
+    """Sum of the force models at positions p (3,) (m/s², frame axes) into acc; False when
+    there are none. Mirrors Plant.specific_acceleration with TwoBodyGravity and LinearizedGravity."""
+    any_force = False
+    for f in range(kinds.shape[0]):
+        mu = mus[f]
+        if kinds[f] == FORCE_TWO_BODY:
+            _gravity(p[0] + origin[0], p[1] + origin[1], p[2] + origin[2], mu, g)
+            if has_origin:
+                _gravity(origin[0], origin[1], origin[2], mu, g0)
+                a0, a1, a2 = g[0] - g0[0], g[1] - g0[1], g[2] - g0[2]
+            else:
+                a0, a1, a2 = g[0], g[1], g[2]
+        else:  # FORCE_CW about the origin
+            r0n = math.sqrt(origin[0] * origin[0] + origin[1] * origin[1] + origin[2] * origin[2])
+            n2 = mu / math.pow(r0n, 3.0)
+            u0, u1, u2 = origin[0] / r0n, origin[1] / r0n, origin[2] / r0n
+            radial = p[0] * u0 + p[1] * u1 + p[2] * u2
+            a0 = -n2 * (p[0] - 3.0 * radial * u0)
+            a1 = -n2 * (p[1] - 3.0 * radial * u1)
+            a2 = -n2 * (p[2] - 3.0 * radial * u2)
+        if any_force:
+            acc[0], acc[1], acc[2] = acc[0] + a0, acc[1] + a1, acc[2] + a2
+        else:
+            acc[0], acc[1], acc[2] = a0, a1, a2
+            any_force = True
+    return any_force
+
+
+@njit(cache=True, inline="always")
+def _rotate(q0, q1, q2, qw, v0, v1, v2, out):
+    """``R(q) v`` into out (3,); mirrors attitude.quat_rotate."""
+    t0 = 2.0 * (q1 * v2 - q2 * v1)
+    t1 = 2.0 * (q2 * v0 - q0 * v2)
+    t2 = 2.0 * (q0 * v1 - q1 * v0)
+    out[0] = v0 + qw * t0 + (q1 * t2 - q2 * t1)
+    out[1] = v1 + qw * t1 + (q2 * t0 - q0 * t2)
+    out[2] = v2 + qw * t2 + (q0 * t1 - q1 * t0)
+
+
+@njit(cache=True)
+def _derivative(y, A, mass, J, Jinv, rotating, w_frame, origin, has_origin, kinds, mus,
+                force, force_is_body, tau, dy, scratch):
+    """dy/dt of one satellite's state y = [r (3), v (3), attitude (A), ω (3)] with a held force
+    (frame axes, or body axes when ``force_is_body``) and body torque; mirrors Plant.derivative
+    in an inertial frame or a constant-rate one (a circular orbit's LVLH)."""
+    p, acc, g, g0, q, fr, wr = scratch[0:3], scratch[3:6], scratch[6:9], scratch[9:12], scratch[12:16], \
+        scratch[16:19], scratch[19:22]
+    ia, iw = 6, 6 + A
+    p[0], p[1], p[2] = y[0], y[1], y[2]
+    v0, v1, v2 = y[3], y[4], y[5]
+    has_specific = _specific(p, origin, has_origin, kinds, mus, acc, g, g0)
+    if A == 4:
+        q[0], q[1], q[2], q[3] = y[ia], y[ia + 1], y[ia + 2], y[ia + 3]
+    else:  # quat_from_mrp
+        s0, s1, s2 = y[ia], y[ia + 1], y[ia + 2]
+        n2 = s0 * s0 + s1 * s1 + s2 * s2
+        d = 1.0 + n2
+        q[0], q[1], q[2], q[3] = 2.0 * s0 / d, 2.0 * s1 / d, 2.0 * s2 / d, (1.0 - n2) / d
+    if rotating:  # LVLHFrame.kinematic_acceleration: specific − 2 ω × ṡ − ω × (ω × s)
+        w0, w1, w2 = w_frame[0], w_frame[1], w_frame[2]
+        c0, c1, c2 = 2.0 * (w1 * v2 - w2 * v1), 2.0 * (w2 * v0 - w0 * v2), 2.0 * (w0 * v1 - w1 * v0)
+        x0, x1, x2 = w1 * p[2] - w2 * p[1], w2 * p[0] - w0 * p[2], w0 * p[1] - w1 * p[0]
+        e0, e1, e2 = w1 * x2 - w2 * x1, w2 * x0 - w0 * x2, w0 * x1 - w1 * x0
+        if has_specific:
+            acc[0], acc[1], acc[2] = acc[0] - c0 - e0, acc[1] - c1 - e1, acc[2] - c2 - e2
+        else:
+            acc[0], acc[1], acc[2] = -c0 - e0, -c1 - e1, -c2 - e2
+            has_specific = True
+    if force_is_body:  # FlightSoftware._commands: thrust is fixed in the body
+        _rotate(q[0], q[1], q[2], q[3], force[0], force[1], force[2], fr)
+    else:
+        fr[0], fr[1], fr[2] = force[0], force[1], force[2]
+    dy[0], dy[1], dy[2] = v0, v1, v2
+    for j in range(3):
+        control = fr[j] / mass
+        dy[3 + j] = acc[j] + control if has_specific else control
+    # Euler's equation (rotation.euler_rate)
+    o0, o1, o2 = y[iw], y[iw + 1], y[iw + 2]
+    h0 = o0 * J[0, 0] + o1 * J[0, 1] + o2 * J[0, 2]
+    h1 = o0 * J[1, 0] + o1 * J[1, 1] + o2 * J[1, 2]
+    h2 = o0 * J[2, 0] + o1 * J[2, 1] + o2 * J[2, 2]
+    r0 = tau[0] - (o1 * h2 - o2 * h1)
+    r1 = tau[1] - (o2 * h0 - o0 * h2)
+    r2 = tau[2] - (o0 * h1 - o1 * h0)
+    dy[iw] = r0 * Jinv[0, 0] + r1 * Jinv[0, 1] + r2 * Jinv[0, 2]
+    dy[iw + 1] = r0 * Jinv[1, 0] + r1 * Jinv[1, 1] + r2 * Jinv[1, 2]
+    dy[iw + 2] = r0 * Jinv[2, 0] + r1 * Jinv[2, 1] + r2 * Jinv[2, 2]
+    # the body rate relative to the frame (rotation.relative_body_rate), then the kinematics
+    if rotating:
+        _rotate(-q[0], -q[1], -q[2], q[3], w_frame[0], w_frame[1], w_frame[2], wr)
+        b0, b1, b2 = o0 - wr[0], o1 - wr[1], o2 - wr[2]
+    else:
+        b0, b1, b2 = o0, o1, o2
+    a0, a1, a2 = y[ia], y[ia + 1], y[ia + 2]
+    k0, k1, k2 = a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
+    if A == 4:  # attitude.quat_kinematics
+        qw = y[ia + 3]
+        dy[ia] = 0.5 * (qw * b0 + k0)
+        dy[ia + 1] = 0.5 * (qw * b1 + k1)
+        dy[ia + 2] = 0.5 * (qw * b2 + k2)
+        dy[ia + 3] = -0.5 * (a0 * b0 + a1 * b1 + a2 * b2)
+    else:  # attitude.mrp_kinematics
+        n2 = a0 * a0 + a1 * a1 + a2 * a2
+        sw = a0 * b0 + a1 * b1 + a2 * b2
+        dy[ia] = 0.25 * ((1.0 - n2) * b0 + 2.0 * k0 + 2.0 * sw * a0)
+        dy[ia + 1] = 0.25 * ((1.0 - n2) * b1 + 2.0 * k1 + 2.0 * sw * a1)
+        dy[ia + 2] = 0.25 * ((1.0 - n2) * b2 + 2.0 * k2 + 2.0 * sw * a2)
+
+
+@njit(cache=True)
+def _normalize(y, A):
+    """Unit quaternion, or the MRP shadow set, in place; mirrors Plant.normalize."""
+    ia = 6
+    if A == 4:
+        n = math.sqrt(y[ia] * y[ia] + y[ia + 1] * y[ia + 1] + y[ia + 2] * y[ia + 2] + y[ia + 3] * y[ia + 3])
+        for j in range(4):
+            y[ia + j] = y[ia + j] / n
+    else:
+        n2 = y[ia] * y[ia] + y[ia + 1] * y[ia + 1] + y[ia + 2] * y[ia + 2]
+        if n2 > 1.0:
+            for j in range(3):
+                y[ia + j] = -y[ia + j] / max(n2, 1e-300)
+
+
+@njit(cache=True)
+def advance_pieces(x, N, A, mass, J, Jinv, rotating, w_frame, origin, has_origin, kinds, mus,
+                   piece_h, piece_out, forces, force_is_body, torques):
+    """Advance every satellite of x (B, n) in place over the pieces (P,) — RK4 steps of length
+    ``piece_h[p]`` (s) with the held output ``piece_out[p]`` of the tables ``forces`` (M, B, N, 3)
+    (N; body axes where ``force_is_body[m]``, else frame axes) and ``torques`` (M, B, N, 3) (N·m,
+    body axes) — normalizing after each, as engine._run_rk4 does. mass (N,), J, Jinv (N, 3, 3)."""
+    m = 9 + A
+    y = np.empty(m)
+    tmp = np.empty(m)
+    k1, k2, k3, k4 = np.empty(m), np.empty(m), np.empty(m), np.empty(m)
+    scratch = np.empty(22)
+    for b in range(x.shape[0]):
+        for i in range(N):
+            blocks = (3 * i, 3 * N + 3 * i, 6 * N + A * i, (6 + A) * N + 3 * i)
+            for j in range(3):
+                y[j] = x[b, blocks[0] + j]
+                y[3 + j] = x[b, blocks[1] + j]
+                y[6 + A + j] = x[b, blocks[3] + j]
+            for j in range(A):
+                y[6 + j] = x[b, blocks[2] + j]
+            for p in range(piece_h.shape[0]):
+                h = piece_h[p]
+                o = piece_out[p]
+                f, body, tau = forces[o, b, i], force_is_body[o], torques[o, b, i]
+                _derivative(y, A, mass[i], J[i], Jinv[i], rotating, w_frame, origin, has_origin, kinds, mus,
+                            f, body, tau, k1, scratch)
+                for j in range(m):
+                    tmp[j] = y[j] + 0.5 * h * k1[j]
+                _derivative(tmp, A, mass[i], J[i], Jinv[i], rotating, w_frame, origin, has_origin, kinds, mus,
+                            f, body, tau, k2, scratch)
+                for j in range(m):
+                    tmp[j] = y[j] + 0.5 * h * k2[j]
+                _derivative(tmp, A, mass[i], J[i], Jinv[i], rotating, w_frame, origin, has_origin, kinds, mus,
+                            f, body, tau, k3, scratch)
+                for j in range(m):
+                    tmp[j] = y[j] + h * k3[j]
+                _derivative(tmp, A, mass[i], J[i], Jinv[i], rotating, w_frame, origin, has_origin, kinds, mus,
+                            f, body, tau, k4, scratch)
+                c = h / 6.0
+                for j in range(m):
+                    y[j] = y[j] + c * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
+                _normalize(y, A)
+            for j in range(3):
+                x[b, blocks[0] + j] = y[j]
+                x[b, blocks[1] + j] = y[3 + j]
+                x[b, blocks[3] + j] = y[6 + A + j]
+            for j in range(A):
+                x[b, blocks[2] + j] = y[6 + j]
+
+
+# --------------------------------------------------------------------------- the Python side
+@dataclass
+class _Cycle:
+    """One flight-software cycle's schedule: the pieces of its steps and the outputs they hold."""
+
+    t_sample: float
+    first_piece: np.ndarray  # (steps + 1,) index of each step's first piece
+    piece_h: np.ndarray  # (P,) s
+    piece_out: np.ndarray  # (P,) index into the tables
+    forces: np.ndarray  # (M, B, N, 3)
+    force_is_body: np.ndarray  # (M,) bool
+    torques: np.ndarray  # (M, B, N, 3)
+
+
+class PlantStepper:
+    """Advances a :class:`~satform.sim.model.FormationModel`'s plant between the engine's events
+    (samples, records, the end) in the compiled kernel; see the module docstring.
+
+    Build it with :meth:`for_model`, which returns None (and the reason) where a component has no
+    ``plant`` form.
+    """
+
+    def __init__(self, model, step_s: float, sample_every: int):
+        from ..frames import LVLHFrame
+
+        plant = model.plant
+        self.model, self.h, self.sample_every = model, float(step_s), int(sample_every)
+        self.N, self.A = plant.n_satellites, plant.attitude_size
+        self.mass = np.ascontiguousarray(plant.mass_kg, dtype=float)
+        self.J = np.ascontiguousarray(np.broadcast_to(plant.inertia, (self.N, 3, 3)), dtype=float)
+        self.Jinv = np.ascontiguousarray(np.broadcast_to(plant._inertia_inv, (self.N, 3, 3)), dtype=float)
+        frame = plant.frame
+        self.rotating = isinstance(frame, LVLHFrame)
+        self.w_frame = np.array(frame.rate, dtype=float) if self.rotating else np.zeros(3)
+        origin = frame.origin_from_earth(0.0) if frame.has_earth else None
+        self.has_origin = origin is not None
+        self.origin = np.zeros(3) if origin is None else np.array(origin, dtype=float)
+        self.kinds = np.array([FORCE_TWO_BODY if f.type_name == "two_body" else FORCE_CW for f in plant.forces],
+                              dtype=np.int64)
+        self.mus = np.array([f.mu for f in plant.forces], dtype=float)
+        self.breakpoints = sorted(set(model.fsw.breakpoints()))
+        self._cycle: _Cycle | None = None
+
+    @classmethod
+    def refuses(cls, model) -> str | None:
+        """Why the plant path cannot run ``model`` (None when it can)."""
+        from ..components.registry import compiled_forms
+        from ..dynamics.plant import Plant
+
+        plant, fsw = model.plant, model.fsw
+        if fsw.period_s is None:
+            return "the flight software is continuous (evaluated inside the derivative)"
+        if type(plant) is not Plant or plant.torques or plant.devices:
+            return "environment torques and devices have no plant form"
+        if KERNEL not in frame_plant_forms(plant.frame):
+            return f"reference frame {plant.frame.name!r} has no plant form (a circular orbit's, or inertial)"
+        for c in (*plant.forces, fsw.actuator, *fsw.faults):
+            if KERNEL not in compiled_forms(c):
+                return f"{c.describe() if hasattr(c, 'describe') else type(c).__name__} has no plant form"
+        return None
+
+    # ------------------------------------------------------------------ the engine's call
+    def advance(self, x: np.ndarray, k0: int, k1: int, memory) -> np.ndarray:
+        """The state after steps k0 … k1 − 1 (all in one cycle, which started at the last sample)."""
+        cycle = self._schedule(memory)
+        j0 = k0 - int(round(cycle.t_sample / self.h))
+        a, b = cycle.first_piece[j0], cycle.first_piece[j0 + (k1 - k0)]
+        flat = np.ascontiguousarray(x.reshape(-1, x.shape[-1]))
+        advance_pieces(flat, self.N, self.A, self.mass, self.J, self.Jinv, self.rotating, self.w_frame,
+                       self.origin, self.has_origin, self.kinds, self.mus, cycle.piece_h[a:b], cycle.piece_out[a:b],
+                       cycle.forces, cycle.force_is_body, cycle.torques)
+        return flat.reshape(x.shape)
+
+    def pieces_between(self, k0: int, k1: int, memory) -> int:
+        """How many RK4 pieces steps k0 … k1 − 1 take (a cut step takes more than one)."""
+        cycle = self._schedule(memory)
+        j0 = k0 - int(round(cycle.t_sample / self.h))
+        return int(cycle.first_piece[j0 + (k1 - k0)] - cycle.first_piece[j0])
+
+    # ------------------------------------------------------------------ one cycle's schedule
+    def _schedule(self, memory) -> _Cycle:
+        """The pieces of every step of the cycle that started at the last sample: each step
+        whole, or cut at the switch times strictly inside it (more than 1e-9 of a step from its
+        ends), as engine._run_rk4 cuts them; and the output each piece holds — at the step's
+        start for a whole step, at a piece's middle for a cut one."""
+        if self._cycle is not None and self._cycle.t_sample == memory.t_sample:
+            return self._cycle
+        h = self.h
+        k_start = int(round(memory.t_sample / h))
+        switches = np.sort(self.model.fsw.switch_times_absolute(memory))
+        t = (k_start + np.arange(self.sample_every)) * h  # as engine._run_rk4 computes them
+        t1 = t + h
+        tol = 1e-9 * (t1 - t)
+        lo = np.searchsorted(switches, t + tol, side="right")
+        hi = np.searchsorted(switches, t1 - tol, side="left")
+        held = _HeldOutputs(self.model, memory, switches, self.breakpoints, h)
+        whole = held.indices(t)
+        hs, outs, first = [], [], [0]
+        for j in range(self.sample_every):
+            if hi[j] <= lo[j]:
+                hs.append(h)
+                outs.append(whole[j])
+            else:
+                cuts = [float(c) for c in switches[lo[j]:hi[j]]]
+                for a, b in zip([float(t[j])] + cuts, cuts + [float(t1[j])]):
+                    hs.append(b - a)
+                    outs.append(held.index(0.5 * (a + b)))
+            first.append(len(hs))
+        forces, is_body, torques = self._tables(held.outputs)
+        self._cycle = _Cycle(float(memory.t_sample), np.array(first), np.array(hs, dtype=float),
+                             np.array(outs, dtype=np.int64), forces, is_body, torques)
+        return self._cycle
+
+    def _tables(self, outputs: list) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(M, B, N, 3) forces and torques and the (M,) body-axes flags of the held outputs."""
+        lead = self.model._x0_plant.shape[:-1]
+        shape = (lead[0] if lead else 1, self.N, 3)
+        forces, torques, is_body = [], [], []
+        for out in outputs:
+            if out.device_inputs or out.attitude is not None:
+                raise RuntimeError("the plant path holds forces and torques only")  # refuses() prevents it
+            body = out.force_ref is None and out.force_body is not None
+            f = out.force_body if body else out.force_ref
+            forces.append(np.broadcast_to(np.zeros(3) if f is None else f, shape))
+            torques.append(np.broadcast_to(np.zeros(3) if out.torque is None else out.torque, shape))
+            is_body.append(body)
+        return (np.ascontiguousarray(np.stack(forces), dtype=float), np.array(is_body, dtype=np.bool_),
+                np.ascontiguousarray(np.stack(torques), dtype=float))
+
+
+class _HeldOutputs:
+    """The held outputs of one cycle, asked of the flight software once per interval between
+    its switch times and breakpoints (where the output is constant, by the ``plant`` form's
+    promise); a time within 1e-9 of a step of an edge is asked directly, as the numpy path
+    asks it (rounding may put it either side)."""
+
+    def __init__(self, model, memory, switches: np.ndarray, breakpoints: list[float], h: float):
+        self.model, self.memory = model, memory
+        self.edges = np.array(sorted(set(switches.tolist()) | set(breakpoints) | {float(memory.t_sample)}))
+        self.near = 1e-9 * h
+        self.outputs: list = []
+        self._by_interval: dict[int, int] = {}
+        self._by_time: dict[float, int] = {}
+
+    def _ask(self, table: dict, key, t: float) -> int:
+        if key not in table:
+            table[key] = len(self.outputs)
+            self.outputs.append(self.model.hold(t, self.memory))
+        return table[key]
+
+    def indices(self, times: np.ndarray) -> list[int]:
+        """The output index held at each of ``times``."""
+        e = self.edges
+        i = np.searchsorted(e, times, side="right")
+        below = np.abs(times - e[np.maximum(i - 1, 0)])
+        above = np.abs(times - e[np.minimum(i, len(e) - 1)])
+        near = np.minimum(below, above) <= self.near
+        return [self._ask(self._by_time, float(t), float(t)) if n else self._ask(self._by_interval, int(k), float(t))
+                for t, k, n in zip(times, i, near)]
+
+    def index(self, t: float) -> int:
+        return self.indices(np.array([t]))[0]
+
+
+def frame_plant_forms(frame) -> frozenset[str]:
+    """``{"plant"}`` for the frames the plant kernel implements: inertial axes fixed at a point
+    in deep space or at the Earth's centre, and a circular orbit's LVLH frame (constant rate)."""
+    from ..frames import CircularOrbit, InertialFrame, LVLHFrame
+
+    if type(frame) is LVLHFrame and type(frame.orbit) is CircularOrbit:
+        return frozenset({KERNEL})
+    if type(frame) is InertialFrame and (frame.origin == "earth" or frame.orbit is None):
+        return frozenset({KERNEL})
+    return frozenset()
