@@ -329,14 +329,11 @@ def _cycle_force_profile(t_on: np.ndarray, th: ThrusterSet) -> tuple[np.ndarray,
     """
     order = np.sort(t_on, axis=-1)
     prev = np.concatenate([np.zeros(order.shape[:-1] + (1,)), order[..., :-1]], axis=-1)
-    total = np.zeros(t_on.shape[:-1])
-    peak = np.zeros(t_on.shape[:-1])
-    for k in range(t_on.shape[-1]):
-        mid = 0.5 * (prev[..., k] + order[..., k])
-        force, _ = pulse_force_torque(t_on, mid, th)
-        active = order[..., k] > prev[..., k]
-        total = total + (order[..., k] - prev[..., k]) * np.linalg.norm(force, axis=-1)
-        peak = np.maximum(peak, np.where(active, np.abs(force).max(axis=-1), 0.0))
+    mid = 0.5 * (prev + order)  # (..., K): one instant inside each constant stretch
+    force, _ = pulse_force_torque(t_on[..., None, :], mid, th)  # (..., K, 3)
+    terms = (order - prev) * np.linalg.norm(force, axis=-1)
+    total = np.cumsum(terms, axis=-1)[..., -1] if terms.shape[-1] else np.zeros(t_on.shape[:-1])  # in order
+    peak = np.max(np.where(order > prev, np.abs(force).max(axis=-1), 0.0), axis=-1, initial=0.0)
     return total, peak
 
 

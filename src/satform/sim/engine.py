@@ -110,7 +110,10 @@ def _run_rk4(model, duration_s: float, integ: RK4, record_interval_s: float,
         if sample_every and k % sample_every == 0:
             memory = model.sample(t, x, memory)
         recording = k % rec_every == 0 or k == n_steps  # the final state is always recorded
-        held = model.hold(t, memory) if recording or stepper is None else None
+        if stepper is None:
+            held = model.hold(t, memory)
+        elif recording:  # the compiled path needs the held output only to record it
+            held = stepper.held_at(k, memory)
         if recording:
             recorder.add(t, model.record(t, x, memory, held))
             if progress is not None:

@@ -236,6 +236,8 @@ class _Cycle:
     forces: np.ndarray  # (M, B, N, 3)
     force_is_body: np.ndarray  # (M,) bool
     torques: np.ndarray  # (M, B, N, 3)
+    step_out: np.ndarray  # (steps,) the output each step starts with
+    outputs: list  # the held outputs (Output), as the flight software gave them
 
 
 class PlantStepper:
@@ -297,6 +299,15 @@ class PlantStepper:
                        cycle.forces, cycle.force_is_body, cycle.torques)
         return flat.reshape(x.shape)
 
+    def held_at(self, k: int, memory):
+        """The output held at the start of step k of the current cycle (what ``model.hold``
+        gives there), from the cycle's schedule."""
+        cycle = self._schedule(memory)
+        j = k - int(round(cycle.t_sample / self.h))
+        if 0 <= j < len(cycle.step_out):
+            return cycle.outputs[cycle.step_out[j]]
+        return self.model.hold(k * self.h, memory)
+
     def pieces_between(self, k0: int, k1: int, memory) -> int:
         """How many RK4 pieces steps k0 … k1 − 1 take (a cut step takes more than one)."""
         cycle = self._schedule(memory)
@@ -321,20 +332,18 @@ class PlantStepper:
         hi = np.searchsorted(switches, t1 - tol, side="left")
         held = _HeldOutputs(self.model, memory, switches, self.breakpoints, h)
         whole = held.indices(t)
-        hs, outs, first = [], [], [0]
-        for j in range(self.sample_every):
-            if hi[j] <= lo[j]:
-                hs.append(h)
-                outs.append(whole[j])
-            else:
-                cuts = [float(c) for c in switches[lo[j]:hi[j]]]
-                for a, b in zip([float(t[j])] + cuts, cuts + [float(t1[j])]):
-                    hs.append(b - a)
-                    outs.append(held.index(0.5 * (a + b)))
-            first.append(len(hs))
+        cut = hi > lo
+        first = np.concatenate([[0], np.cumsum(np.where(cut, hi - lo + 1, 1))])
+        hs = np.full(first[-1], h)
+        outs = np.empty(first[-1], dtype=np.int64)
+        outs[first[:-1][~cut]] = whole[~cut]
+        for j in np.flatnonzero(cut):
+            cuts = [float(c) for c in switches[lo[j]:hi[j]]]
+            for n, (a, b) in enumerate(zip([float(t[j])] + cuts, cuts + [float(t1[j])])):
+                hs[first[j] + n] = b - a
+                outs[first[j] + n] = held.index(0.5 * (a + b))
         forces, is_body, torques = self._tables(held.outputs)
-        self._cycle = _Cycle(float(memory.t_sample), np.array(first), np.array(hs, dtype=float),
-                             np.array(outs, dtype=np.int64), forces, is_body, torques)
+        self._cycle = _Cycle(float(memory.t_sample), first, hs, outs, forces, is_body, torques, whole, held.outputs)
         return self._cycle
 
     def _tables(self, outputs: list) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -374,15 +383,22 @@ class _HeldOutputs:
             self.outputs.append(self.model.hold(t, self.memory))
         return table[key]
 
-    def indices(self, times: np.ndarray) -> list[int]:
-        """The output index held at each of ``times``."""
+    def indices(self, times: np.ndarray) -> np.ndarray:
+        """The output index held at each of ``times`` (int64)."""
         e = self.edges
         i = np.searchsorted(e, times, side="right")
         below = np.abs(times - e[np.maximum(i - 1, 0)])
         above = np.abs(times - e[np.minimum(i, len(e) - 1)])
         near = np.minimum(below, above) <= self.near
-        return [self._ask(self._by_time, float(t), float(t)) if n else self._ask(self._by_interval, int(k), float(t))
-                for t, k, n in zip(times, i, near)]
+        out = np.empty(len(times), dtype=np.int64)
+        for j in np.flatnonzero(near):
+            out[j] = self._ask(self._by_time, float(times[j]), float(times[j]))
+        far = np.flatnonzero(~near)
+        if far.size:
+            keys, at = np.unique(i[far], return_index=True)
+            found = np.array([self._ask(self._by_interval, int(k), float(times[far[a]])) for k, a in zip(keys, at)])
+            out[far] = found[np.searchsorted(keys, i[far])]
+        return out
 
     def index(self, t: float) -> int:
         return self.indices(np.array([t]))[0]
