@@ -71,6 +71,8 @@ def _variant(name: str) -> dict:
         d.pop("environment")
     elif name == "ideal_actuator":
         d["actuators"] = {"type": "ideal"}
+    elif name == "misaligned_thrusters":
+        d["actuators"]["misalignment_deg"] = 1.5
     elif name == "outage_inside_a_cycle":  # a breakpoint that is not a sample time
         d["faults"] = [{"type": "actuator_outage", "satellite": 2, "start_s": 2.105, "end_s": 4.333,
                         "force_scale": 0.25}]
@@ -78,7 +80,7 @@ def _variant(name: str) -> dict:
 
 
 @pytest.mark.parametrize("name", ["lvlh_two_body", "mrp", "cw", "deep_space", "ideal_actuator",
-                                  "outage_inside_a_cycle"])
+                                  "misaligned_thrusters", "outage_inside_a_cycle"])
 def test_plant_kernel_equals_the_numpy_path(name):
     fast, slow = _both(_variant(name))
     _assert_equal_to_round_off(fast, slow)

@@ -354,3 +354,41 @@ def test_thruster_set_constructor_validates(spheres):
     np.testing.assert_allclose(on_times(np.full(12, 0.0123), T), 0.123)
     with pytest.raises(ValueError):
         T.positions_m[0, 0] = 1.0  # read-only data
+
+
+# ------------------------------------------------------------------ misaligned real thrusters
+def test_misaligned_directions_are_unit_tilts_of_the_drawn_size(spheres):
+    from satform.fsw.actuators import misaligned_directions
+
+    d = misaligned_directions(spheres.directions, np.radians(1.0), 200, seed=3)
+    assert d.shape == (200, 12, 3)
+    np.testing.assert_allclose(np.linalg.norm(d, axis=-1), 1.0, atol=1e-14)
+    tilt = np.degrees(np.arccos(np.clip(np.sum(d * spheres.directions, axis=-1), -1.0, 1.0)))
+    assert 0.85 < np.sqrt(np.mean(tilt**2)) < 1.15  # RMS tilt = σ (2400 draws)
+    np.testing.assert_array_equal(d, misaligned_directions(spheres.directions, np.radians(1.0), 200, seed=3))
+    assert not np.allclose(d, misaligned_directions(spheres.directions, np.radians(1.0), 200, seed=4))
+
+
+def _spheres_run(misalignment: float, seed: int = 0):
+    import satform
+    over = [f"seed={seed}", "duration_s=20"]
+    if misalignment:
+        over.append(f"actuators.misalignment_deg={misalignment}")
+    return satform.simulate(satform.load_scenario("spheres-reconfig", overrides=over))
+
+
+def test_the_flight_software_allocates_nominally_and_the_truth_fires_misaligned():
+    nominal, tilted = _spheres_run(0.0), _spheres_run(2.0)
+    a, b = nominal.dataset, tilted.dataset
+    # the first cycle: the same commands and on-times (the flight software keeps its nominal layout) ...
+    first = a.time.values <= 0.15
+    np.testing.assert_array_equal(a.thruster_on_time.values[first], b.thruster_on_time.values[first])
+    np.testing.assert_array_equal(a.commanded_body_force.values[first], b.commanded_body_force.values[first])
+    # ... but the real body force differs, by about the tilt, and so does the motion
+    fa, fb = a.body_force.values[first], b.body_force.values[first]
+    gap = np.linalg.norm(fb - fa, axis=-1)
+    size = np.linalg.norm(fa, axis=-1)
+    firing = size > 0
+    assert np.all(gap[firing] > 0) and np.all(gap[firing] < 4 * np.radians(2.0) * size[firing] + 1e-12)
+    assert np.abs(b.position.values[-1] - a.position.values[-1]).max() > 1e-4
+    assert tilted.summary["metrics"]["delta_v_m_s"] != nominal.summary["metrics"]["delta_v_m_s"]

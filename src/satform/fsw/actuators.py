@@ -129,7 +129,10 @@ class ThrustersSpec(Strict):
     The flight-software period must equal the cycle. ``fault_detection``: find a thruster stuck
     off or open from the motion and re-plan the allocation without it
     (:mod:`satform.fsw.thruster_fdir`; ``detection_threshold`` in smallest-pulse impulses,
-    ``detection_cycles`` consecutive cycles)."""
+    ``detection_cycles`` consecutive cycles). ``misalignment_deg``: 1σ of each real thruster's
+    tilt from its nominal direction (deg), drawn once per run and satellite from the run's seed;
+    the thrusters fire along the tilted directions, the flight software allocates with the
+    nominal layout."""
 
     type: Literal["thrusters"]
     layout: str = "spheres"
@@ -140,6 +143,7 @@ class ThrustersSpec(Strict):
     fault_detection: bool = False
     detection_threshold: float = Field(0.5, gt=0)
     detection_cycles: int = Field(2, ge=1)
+    misalignment_deg: float = Field(0.0, ge=0, le=30)
 
     @model_validator(mode="after")
     def _detection_keys(self):
@@ -190,11 +194,14 @@ class Thrusters(Actuator):
     )
 
     def __init__(self, thrusters: ThrusterSet, mass_kg: np.ndarray, lead: tuple[int, ...] = (),
-                 duration_s: float = np.inf, fdir: FDIR | None = None):
+                 duration_s: float = np.inf, fdir: FDIR | None = None, true_directions: np.ndarray | None = None):
         self.thrusters, self.mass_kg, self.lead = thrusters, np.asarray(mass_kg, dtype=float), lead
         self.duration_s = float(duration_s)
         self.fdir = fdir
         self.stuck = ()  # the thruster_stuck faults (attach_faults)
+        # the real thrusters' directions (..., N, K, 3), body axes, and torque arms r_k × d_k; None: nominal
+        self.true_directions = true_directions
+        self._true_torques = None if true_directions is None else np.cross(thrusters.positions_m, true_directions)
 
     def attach_faults(self, faults) -> None:
         """Take the faults that act on single thrusters (``thruster_masks``)."""
@@ -215,7 +222,24 @@ class Thrusters(Actuator):
         lead = () if context.batch_seeds is None else (len(context.batch_seeds),)
         fdir = FDIR(th, context.design, spec.detection_threshold, spec.detection_cycles) if spec.fault_detection \
             else None
-        return cls(th, context.masses, lead, context.duration_s, fdir)
+        true_directions = None
+        if spec.misalignment_deg > 0:
+            true_directions = np.stack([misaligned_directions(th.directions, np.radians(spec.misalignment_deg),
+                                                              context.n, seed) for seed in context.run_seeds])
+            true_directions = true_directions if context.batched else true_directions[0]
+        return cls(th, context.masses, lead, context.duration_s, fdir, true_directions)
+
+    def _pulse(self, on_time_s: np.ndarray, t_in_cycle) -> tuple[np.ndarray, np.ndarray]:
+        """Body force (N) and torque (N·m) of the real thrusters at ``t_in_cycle`` (s, broadcast
+        against the on-times' leading axes): the nominal layout's, or the misaligned one's."""
+        if self.true_directions is None:
+            return pulse_force_torque(on_time_s, t_in_cycle, self.thrusters)
+        t = np.asarray(t_in_cycle, dtype=float)[..., None]
+        thrust = np.where((t >= 0) & (t < on_time_s), self.thrusters.max_thrust_N, 0.0)  # (..., N, K)
+        dirs, arms = self.true_directions, self._true_torques
+        if thrust.ndim > dirs.ndim - 1:  # several instants at once (..., N, M, K): one per stretch
+            dirs, arms = dirs[..., None, :, :], arms[..., None, :, :]
+        return np.einsum("...k,...kj->...j", thrust, dirs), np.einsum("...k,...kj->...j", thrust, arms)
 
     @property
     def reports_health(self) -> bool:
@@ -282,7 +306,7 @@ class Thrusters(Actuator):
         flown = t_on if force_scale is None else np.where(force_scale[..., None] > 0.0, t_on, 0.0)
         memory.pulses = memory.pulses + np.count_nonzero(flown > 0, axis=-1)
         memory.on_time_total_s = memory.on_time_total_s + flown.sum(axis=-1)
-        integral, peak = _cycle_force_profile(t_on, self.thrusters)
+        integral, peak = _cycle_force_profile(t_on, self._pulse)
         if force_scale is not None:
             integral, peak = integral * force_scale, peak * force_scale
         memory.delta_v_m_s = memory.delta_v_m_s + integral / self.mass_kg
@@ -296,7 +320,7 @@ class Thrusters(Actuator):
         return np.unique(t_on[t_on > 0.0])
 
     def output(self, t_in_cycle: float, memory: ThrusterMemory) -> Output:
-        force, torque = pulse_force_torque(memory.on_time_s, t_in_cycle, self.thrusters)
+        force, torque = self._pulse(memory.on_time_s, t_in_cycle)
         return Output(force_body=force, torque=torque)
 
     def record(self, t, truth, signals, memory: ThrusterMemory, held) -> dict:
@@ -320,17 +344,32 @@ class Thrusters(Actuator):
                 "max_force_per_axis_N": memory.peak_force_per_axis_N}  # exact, over every pulse
 
 
-def _cycle_force_profile(t_on: np.ndarray, th: ThrusterSet) -> tuple[np.ndarray, np.ndarray]:
+def misaligned_directions(directions: np.ndarray, sigma_rad: float, n: int, seed: int) -> np.ndarray:
+    """Thrust directions (n, K, 3) of n satellites' real thrusters: each nominal direction
+    (K, 3) tilted by an angle drawn from N(0, σ²) (rad) about a uniformly random axis
+    perpendicular to it; drawn from ``default_rng([seed, 0x7468])`` (the thrusters' own stream
+    of a run's seed)."""
+    rng = np.random.default_rng([seed, 0x7468])
+    d = np.broadcast_to(directions, (n,) + directions.shape)
+    axis = np.cross(d, rng.standard_normal(d.shape))
+    axis /= np.linalg.norm(axis, axis=-1, keepdims=True)
+    angle = sigma_rad * rng.standard_normal(d.shape[:-1])[..., None]
+    tilted = d * np.cos(angle) + np.cross(axis, d) * np.sin(angle)  # Rodrigues, axis ⊥ d
+    return tilted / np.linalg.norm(tilted, axis=-1, keepdims=True)
+
+
+def _cycle_force_profile(t_on: np.ndarray, pulse) -> tuple[np.ndarray, np.ndarray]:
     """∫|f(t)| dt over one cycle (N·s) and the peak |component| of f (N), body axes, for
     pulses that all start at the window's start.
 
     Between consecutive switch-off times the set of firing thrusters is constant, so both
     are exact: Σ_k (τ_k − τ_{k−1}) |Σ_{j on after τ_{k−1}} F_j| and the max over those sets.
+    ``pulse(on_times, t)`` gives the body force and torque of the thrusters at t.
     """
     order = np.sort(t_on, axis=-1)
     prev = np.concatenate([np.zeros(order.shape[:-1] + (1,)), order[..., :-1]], axis=-1)
     mid = 0.5 * (prev + order)  # (..., K): one instant inside each constant stretch
-    force, _ = pulse_force_torque(t_on[..., None, :], mid, th)  # (..., K, 3)
+    force, _ = pulse(t_on[..., None, :], mid)  # (..., K, 3)
     terms = (order - prev) * np.linalg.norm(force, axis=-1)
     total = np.cumsum(terms, axis=-1)[..., -1] if terms.shape[-1] else np.zeros(t_on.shape[:-1])  # in order
     peak = np.max(np.where(order > prev, np.abs(force).max(axis=-1), 0.0), axis=-1, initial=0.0)
