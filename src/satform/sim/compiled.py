@@ -47,7 +47,12 @@ def _dispatcher(kernel):
 
 def will_compile(kernel) -> bool:
     """Whether running ``kernel`` compiles it (not in this process yet, nor in numba's cache)."""
-    fn = _dispatcher(kernel)
+    return dispatcher_will_compile(_dispatcher(kernel))
+
+
+def dispatcher_will_compile(fn) -> bool:
+    """Whether calling the numba function ``fn`` compiles it (not in this process yet, nor in
+    numba's cache beside its source)."""
     if fn.signatures:
         return False
     source = Path(fn.py_func.__code__.co_filename)

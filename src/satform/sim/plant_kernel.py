@@ -268,6 +268,7 @@ class PlantStepper:
         self.mus = np.array([f.mu for f in plant.forces], dtype=float)
         self.breakpoints = sorted(set(model.fsw.breakpoints()))
         self._cycle: _Cycle | None = None
+        self._announced = False
 
     @classmethod
     def refuses(cls, model) -> str | None:
@@ -293,7 +294,13 @@ class PlantStepper:
         cycle = self._schedule(memory)
         j0 = k0 - int(round(cycle.t_sample / self.h))
         a, b = cycle.first_piece[j0], cycle.first_piece[j0 + (k1 - k0)]
-        flat = np.ascontiguousarray(x.reshape(-1, x.shape[-1]))
+        flat = np.array(x.reshape(-1, x.shape[-1]), dtype=float)  # a copy: the kernel works in place
+        if not self._announced:
+            self._announced = True
+            from .compiled import dispatcher_will_compile, log
+            if dispatcher_will_compile(advance_pieces):
+                log.info("compiling the numba plant kernel (the first run on this machine does it once; later runs "
+                         "load it)…")
         advance_pieces(flat, self.N, self.A, self.mass, self.J, self.Jinv, self.rotating, self.w_frame,
                        self.origin, self.has_origin, self.kinds, self.mus, cycle.piece_h[a:b], cycle.piece_out[a:b],
                        cycle.forces, cycle.force_is_body, cycle.torques)
