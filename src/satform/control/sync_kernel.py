@@ -37,7 +37,7 @@ from numba import literally, njit
 from ..attitude import quat_from_mrp
 from ..sim import environment_kernels as envk
 from ..sim import kernels
-from ..sim.kernels import _chunks, _is_finite, _mrp_error, _mrp_from_quat_into, _n_records, _normalize
+from ..sim.kernels import _chunks, _is_finite, _mrp_error, _mrp_from_quat_into, _n_records, normalize_attitude
 from .attitude_sync import _NEAR, advance_k_omega
 
 envk.drop_stale_numba_cache(__file__, [kernels.__file__, envk.__file__])
@@ -196,7 +196,7 @@ def _measure(y, ia, A, law, noise, i, mrp_m, w_m):
         for j in range(3):
             mrp_m[j] = mrp_m[j] + noise[0, i, j] * law.sigma_q
             w_m[j] = w_m[j] + noise[1, i, j] * law.sigma_w
-        _normalize(mrp_m, 0, 3)  # shadow set, |σ^m| ≤ 1
+        normalize_attitude(mrp_m, 0, 3)  # shadow set, |σ^m| ≤ 1
 
 
 @njit(cache=True, error_model="numpy")

@@ -29,7 +29,7 @@ import numpy as np
 from numba import njit
 
 from . import kernels
-from .kernels import _derivative, _normalize
+from .kernels import _derivative, normalize_attitude
 
 __all__ = ["drop_stale_numba_cache", "EnvironmentArrays", "environment_arrays", "quaternion_of",
            "stage_environment", "rk4_step_environment", "rk4_step_satellites"]
@@ -281,7 +281,7 @@ def rk4_step_environment(y, h, ia, A, J, Jinv, u, gravity_gradient, mu, r0s, dis
     c = h / 6.0
     for j in range(y.shape[0]):
         y[j] = y[j] + c * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
-    _normalize(y, ia, A)
+    normalize_attitude(y, ia, A)
 
 
 @njit(cache=True, error_model="numpy")

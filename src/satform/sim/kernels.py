@@ -64,6 +64,13 @@ def _derivative(y, ia, A, J, Jinv, tau, dy):
     dy[iw] = Jinv[0, 0] * r0 + Jinv[0, 1] * r1 + Jinv[0, 2] * r2
     dy[iw + 1] = Jinv[1, 0] * r0 + Jinv[1, 1] * r1 + Jinv[1, 2] * r2
     dy[iw + 2] = Jinv[2, 0] * r0 + Jinv[2, 1] * r1 + Jinv[2, 2] * r2
+    attitude_kinematics(y, ia, A, w0, w1, w2, dy)
+
+
+@njit(cache=True, inline="always")
+def attitude_kinematics(y, ia, A, w0, w1, w2, dy):
+    """The attitude y[ia:ia+A]'s rate into dy for the body rate ω (relative to the frame, body
+    axes); mirrors attitude.quat_kinematics (A = 4) and attitude.mrp_kinematics (A = 3)."""
     a0, a1, a2 = y[ia], y[ia + 1], y[ia + 2]
     c0, c1, c2 = a1 * w2 - a2 * w1, a2 * w0 - a0 * w2, a0 * w1 - a1 * w0
     if A == 4:  # q̇ = ½ q ⊗ [ω, 0]
@@ -81,7 +88,7 @@ def _derivative(y, ia, A, J, Jinv, tau, dy):
 
 
 @njit(cache=True)
-def _normalize(y, ia, A):
+def normalize_attitude(y, ia, A):
     """Unit quaternion, or the MRP shadow set (|σ| ≤ 1), in place; mirrors Plant.normalize."""
     if A == 4:
         n = math.sqrt(y[ia] * y[ia] + y[ia + 1] * y[ia + 1] + y[ia + 2] * y[ia + 2] + y[ia + 3] * y[ia + 3])
@@ -111,7 +118,7 @@ def _rk4_step(y, h, ia, A, J, Jinv, tau, k1, k2, k3, k4, tmp):
     c = h / 6.0
     for j in range(m):
         y[j] = y[j] + c * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
-    _normalize(y, ia, A)
+    normalize_attitude(y, ia, A)
 
 
 @njit(cache=True)

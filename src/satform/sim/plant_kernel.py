@@ -28,6 +28,8 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from .kernels import attitude_kinematics, normalize_attitude
+
 __all__ = ["KERNEL", "PlantStepper", "advance_pieces"]
 
 KERNEL = "plant"
@@ -142,35 +144,7 @@ def _derivative(y, A, mass, J, Jinv, rotating, w_frame, origin, has_origin, kind
         b0, b1, b2 = o0 - wr[0], o1 - wr[1], o2 - wr[2]
     else:
         b0, b1, b2 = o0, o1, o2
-    a0, a1, a2 = y[ia], y[ia + 1], y[ia + 2]
-    k0, k1, k2 = a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
-    if A == 4:  # attitude.quat_kinematics
-        qw = y[ia + 3]
-        dy[ia] = 0.5 * (qw * b0 + k0)
-        dy[ia + 1] = 0.5 * (qw * b1 + k1)
-        dy[ia + 2] = 0.5 * (qw * b2 + k2)
-        dy[ia + 3] = -0.5 * (a0 * b0 + a1 * b1 + a2 * b2)
-    else:  # attitude.mrp_kinematics
-        n2 = a0 * a0 + a1 * a1 + a2 * a2
-        sw = a0 * b0 + a1 * b1 + a2 * b2
-        dy[ia] = 0.25 * ((1.0 - n2) * b0 + 2.0 * k0 + 2.0 * sw * a0)
-        dy[ia + 1] = 0.25 * ((1.0 - n2) * b1 + 2.0 * k1 + 2.0 * sw * a1)
-        dy[ia + 2] = 0.25 * ((1.0 - n2) * b2 + 2.0 * k2 + 2.0 * sw * a2)
-
-
-@njit(cache=True)
-def _normalize(y, A):
-    """Unit quaternion, or the MRP shadow set, in place; mirrors Plant.normalize."""
-    ia = 6
-    if A == 4:
-        n = math.sqrt(y[ia] * y[ia] + y[ia + 1] * y[ia + 1] + y[ia + 2] * y[ia + 2] + y[ia + 3] * y[ia + 3])
-        for j in range(4):
-            y[ia + j] = y[ia + j] / n
-    else:
-        n2 = y[ia] * y[ia] + y[ia + 1] * y[ia + 1] + y[ia + 2] * y[ia + 2]
-        if n2 > 1.0:
-            for j in range(3):
-                y[ia + j] = -y[ia + j] / max(n2, 1e-300)
+    attitude_kinematics(y, ia, A, b0, b1, b2, dy)
 
 
 @njit(cache=True)
@@ -215,7 +189,7 @@ def advance_pieces(x, N, A, mass, J, Jinv, rotating, w_frame, origin, has_origin
                 c = h / 6.0
                 for j in range(m):
                     y[j] = y[j] + c * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
-                _normalize(y, A)
+                normalize_attitude(y, 6, A)
             for j in range(3):
                 x[b, blocks[0] + j] = y[j]
                 x[b, blocks[1] + j] = y[3 + j]
