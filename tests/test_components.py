@@ -362,8 +362,10 @@ def test_user_controller_example_runs_from_the_cli(tmp_path):
     assert (out / "result.nc").is_file()
     import json
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["integrator"]["kernel"] == "numpy"
+    # no whole-run kernel knows the user's controller; the plant kernel runs under it, in Python
+    assert summary["integrator"]["kernel"] == "numba-plant"
     assert "no compiled form" in summary["integrator"]["compiled_path"]
+    assert "flight software in Python" in summary["integrator"]["compiled_path"]
 
 
 def test_a_user_controller_with_a_wrong_shaped_force_is_named(tmp_path):

@@ -228,12 +228,21 @@ def test_sensor_faults_that_change_nothing_or_collide_are_refused(faults, messag
 
 
 def test_an_explicit_compiled_path_that_cannot_run_is_said(cli, tmp_path):
-    """attitude-feedback writes integrator.compiled = true; with a gyro it runs on numpy: said."""
+    """attitude-feedback writes integrator.compiled = true; with a gyro no whole-run kernel runs
+    it, the plant kernel does under the flight software in Python: said. With a torque model
+    that has no plant form either, it runs on numpy: said as a warning."""
     res = cli("run", "attitude-feedback", "--set", "duration_s=2", "--set", SENSORS[0], "--set", SENSORS[1],
               "--out", tmp_path / "run", "--no-report")
     assert res.exit_code == 0, res.text
-    assert "integrator.compiled = true, but this run took the numpy path (sensors.1 type 'gyro' has no compiled form)" \
-        in " ".join(res.text.split())
+    assert "integrator.compiled = true: the plant ran compiled, the flight software in Python (no whole-run " \
+           "kernel: sensors.1 type 'gyro' has no compiled form)" in " ".join(res.text.split())
+    res = cli("run", "attitude-feedback", "--set", "duration_s=2", "--set", SENSORS[0], "--set", SENSORS[1],
+              "--set", 'environment.torques=[{type="disturbance", random_bound_Nm=1e-4}]',
+              "--out", tmp_path / "run2", "--no-report")
+    assert res.exit_code == 0, res.text
+    text = " ".join(res.text.split())
+    assert "integrator.compiled = true, but this run took the numpy path (sensors.1 type 'gyro' has no compiled " \
+           "form; plant kernel: environment torques and devices have no plant form)" in text
 
 
 def test_the_sensor_records_show_what_the_estimator_received(nominal):

@@ -179,11 +179,16 @@ def run(
         traj = _simulate(scenario, b)
         result = result_from_trajectory(scenario, b, traj)
     path = str(traj.stats.get("compiled_path", ""))
-    if "compiled" in getattr(scenario.integrator, "model_fields_set", ()) and getattr(
-            scenario.integrator, "compiled", False) and path.startswith("numpy"):
+    asked = "compiled" in getattr(scenario.integrator, "model_fields_set", ()) and getattr(
+        scenario.integrator, "compiled", False)
+    if asked and path.startswith("numpy"):
         why = path.split(":", 1)[1].strip() if ":" in path else path
         console.print(f"[yellow]warning:[/] integrator.compiled = true, but this run took the numpy path "
                       f"({escape(why)})", highlight=False)
+    elif asked and "no whole-run kernel:" in path:
+        why = path.split("no whole-run kernel:", 1)[1].strip()
+        console.print(f"integrator.compiled = true: the plant ran compiled, the flight software in Python "
+                      f"(no whole-run kernel: {escape(why)})", highlight=False)
     try:
         write_outputs(result, out_dir, report=not no_report, components=b.components)
     except KeyboardInterrupt:
