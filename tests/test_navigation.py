@@ -242,7 +242,7 @@ def test_an_explicit_compiled_path_that_cannot_run_is_said(cli, tmp_path):
     assert res.exit_code == 0, res.text
     text = " ".join(res.text.split())
     assert "integrator.compiled = true, but this run took the numpy path (sensors.1 type 'gyro' has no compiled " \
-           "form; plant kernel: environment torques and devices have no plant form)" in text
+           "form; plant kernel: environment torques and devices (reaction wheels) have no plant form)" in text
 
 
 def test_the_sensor_records_show_what_the_estimator_received(nominal):

@@ -129,7 +129,7 @@ def test_spheres_reconfig_cycle_by_cycle():
     ({"environment": {"forces": [{"type": "two_body"}], "torques": [{"type": "gravity_gradient"}]}},
      "environment torques"),
     ({"orbit": {"semi_major_axis_m": 7.2e6, "eccentricity": 0.05, "inclination_deg": 51.6}},
-     "reference frame 'lvlh' has no plant form"),
+     "reference frame 'lvlh' has no plant form: its reference orbit is elliptic"),
 ])
 def test_what_the_plant_kernel_does_not_implement_runs_on_numpy(change, why):
     d = copy.deepcopy(SPHERES)

@@ -392,3 +392,18 @@ def test_the_flight_software_allocates_nominally_and_the_truth_fires_misaligned(
     assert np.all(gap[firing] > 0) and np.all(gap[firing] < 4 * np.radians(2.0) * size[firing] + 1e-12)
     assert np.abs(b.position.values[-1] - a.position.values[-1]).max() > 1e-4
     assert tilted.summary["metrics"]["delta_v_m_s"] != nominal.summary["metrics"]["delta_v_m_s"]
+
+
+def test_misalignment_draws_do_not_depend_on_the_satellite_count(spheres):
+    from satform.fsw.actuators import misaligned_directions
+
+    three = misaligned_directions(spheres.directions, np.radians(1.0), 3, seed=7)
+    six = misaligned_directions(spheres.directions, np.radians(1.0), 6, seed=7)
+    np.testing.assert_array_equal(three, six[:3])
+
+
+def test_the_real_thruster_directions_are_recorded():
+    tilted = _spheres_run(1.0)
+    d = tilted.dataset.thruster_direction.values  # (sat, thruster, axis)
+    assert d.shape == (6, 12, 3)
+    assert "thruster_direction" not in _spheres_run(0.0).dataset

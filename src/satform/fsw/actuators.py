@@ -129,10 +129,11 @@ class ThrustersSpec(Strict):
     The flight-software period must equal the cycle. ``fault_detection``: find a thruster stuck
     off or open from the motion and re-plan the allocation without it
     (:mod:`satform.fsw.thruster_fdir`; ``detection_threshold`` in smallest-pulse impulses,
-    ``detection_cycles`` consecutive cycles). ``misalignment_deg``: 1σ of each real thruster's
-    tilt from its nominal direction (deg), drawn once per run and satellite from the run's seed;
-    the thrusters fire along the tilted directions, the flight software allocates with the
-    nominal layout."""
+    ``detection_cycles`` consecutive cycles). ``misalignment_deg``: σ of each real thruster's
+    tilt from its nominal direction (deg; a signed normal angle about a random perpendicular
+    axis), drawn once per run and satellite from the run's seed; the thrusters fire along the
+    tilted directions (recorded as ``thruster_direction``), the flight software allocates with
+    the nominal layout."""
 
     type: Literal["thrusters"]
     layout: str = "spheres"
@@ -183,6 +184,9 @@ class Thrusters(Actuator):
         **_BODY_FORCE, "thruster_on_time": Var(("sat", "thruster"), "s", "on-time of each thruster in the current cycle"),
         "commanded_thruster_on_time": Var(("sat", "thruster"), "s", "on-time the allocation gave (before any stuck thruster)"),
         "thruster_declared_failed": Var(("sat", "thruster"), "1", "1 where fault detection has declared a thruster failed")}
+    static_records: ClassVar[dict[str, Var]] = {
+        "thruster_direction": Var(("sat", "thruster", "axis"), "1",
+                                  "real thrust direction of each thruster, body axes (misalignment_deg)")}
     figures: ClassVar[tuple[FigureSpec, ...]] = (
         FigureSpec("fig7_positions.png", (("position", "thruster_on_time"),), f"{_SPHERES}:_fig7_positions"),
         FigureSpec("fig8_pairwise_distances.png", (("position", "thruster_on_time"),),
@@ -228,6 +232,10 @@ class Thrusters(Actuator):
                                                               context.n, seed) for seed in context.run_seeds])
             true_directions = true_directions if context.batched else true_directions[0]
         return cls(th, context.masses, lead, context.duration_s, fdir, true_directions)
+
+    def static(self) -> dict:
+        """The real thrusters' directions, where they differ from the nominal layout."""
+        return {} if self.true_directions is None else {"thruster_direction": self.true_directions}
 
     def _pulse(self, on_time_s: np.ndarray, t_in_cycle) -> tuple[np.ndarray, np.ndarray]:
         """Body force (N) and torque (N·m) of the real thrusters at ``t_in_cycle`` (s, broadcast
@@ -346,16 +354,19 @@ class Thrusters(Actuator):
 
 def misaligned_directions(directions: np.ndarray, sigma_rad: float, n: int, seed: int) -> np.ndarray:
     """Thrust directions (n, K, 3) of n satellites' real thrusters: each nominal direction
-    (K, 3) tilted by an angle drawn from N(0, σ²) (rad) about a uniformly random axis
-    perpendicular to it; drawn from ``default_rng([seed, 0x7468])`` (the thrusters' own stream
-    of a run's seed)."""
-    rng = np.random.default_rng([seed, 0x7468])
-    d = np.broadcast_to(directions, (n,) + directions.shape)
-    axis = np.cross(d, rng.standard_normal(d.shape))
-    axis /= np.linalg.norm(axis, axis=-1, keepdims=True)
-    angle = sigma_rad * rng.standard_normal(d.shape[:-1])[..., None]
-    tilted = d * np.cos(angle) + np.cross(axis, d) * np.sin(angle)  # Rodrigues, axis ⊥ d
-    return tilted / np.linalg.norm(tilted, axis=-1, keepdims=True)
+    (K, 3) turned by a signed angle drawn from N(0, σ²) (rad) about a uniformly random axis
+    perpendicular to it (so the tilt's size is half-normal: mean 0.80 σ, RMS σ). Satellite i's
+    draws come from ``default_rng([seed, 0x7468, i])``: they do not depend on how many satellites
+    the scenario has."""
+    out = np.empty((n,) + directions.shape)
+    for i in range(n):
+        rng = np.random.default_rng([seed, 0x7468, i])
+        axis = np.cross(directions, rng.standard_normal(directions.shape))
+        axis /= np.linalg.norm(axis, axis=-1, keepdims=True)
+        angle = sigma_rad * rng.standard_normal(directions.shape[:-1])[..., None]
+        tilted = directions * np.cos(angle) + np.cross(axis, directions) * np.sin(angle)  # Rodrigues, axis ⊥ d
+        out[i] = tilted / np.linalg.norm(tilted, axis=-1, keepdims=True)
+    return out
 
 
 def _cycle_force_profile(t_on: np.ndarray, pulse) -> tuple[np.ndarray, np.ndarray]:

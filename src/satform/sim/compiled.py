@@ -51,10 +51,15 @@ def will_compile(kernel) -> bool:
 
 
 def dispatcher_will_compile(fn) -> bool:
-    """Whether calling the numba function ``fn`` compiles it (not in this process yet, nor in
-    numba's cache beside its source)."""
+    """Whether calling the numba function ``fn`` compiles it: not in this process yet, nor in
+    numba's cache for its current source (wherever numba keeps it: beside the source, or in
+    ``NUMBA_CACHE_DIR``)."""
     if fn.signatures:
         return False
+    try:  # numba's own index of the cache: empty when missing or stale (the source changed)
+        return not fn._cache._cache_file._load_index()
+    except Exception:  # noqa: BLE001 (a private numba API: fall back to the files beside the source)
+        pass
     source = Path(fn.py_func.__code__.co_filename)
     cached = (source.parent / "__pycache__").glob(f"{source.stem}.{fn.py_func.__name__}-*.nbi")
     return not any(True for _ in cached)

@@ -23,6 +23,7 @@ The derivative mirrors :meth:`satform.dynamics.plant.Plant.derivative` operation
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -254,9 +255,9 @@ class PlantStepper:
         if fsw.period_s is None:
             return "the flight software is continuous (evaluated inside the derivative)"
         if type(plant) is not Plant or plant.torques or plant.devices:
-            return "environment torques and devices have no plant form"
+            return "environment torques and devices (reaction wheels) have no plant form"
         if KERNEL not in frame_plant_forms(plant.frame):
-            return f"reference frame {plant.frame.name!r} has no plant form (a circular orbit's, or inertial)"
+            return f"reference frame {plant.frame.name!r} {_frame_refusal(plant.frame)}"
         for c in (*plant.forces, fsw.actuator, *fsw.faults):
             if KERNEL not in compiled_forms(c):
                 return f"{c.describe() if hasattr(c, 'describe') else type(c).__name__} has no plant form"
@@ -269,15 +270,20 @@ class PlantStepper:
         j0 = k0 - int(round(cycle.t_sample / self.h))
         a, b = cycle.first_piece[j0], cycle.first_piece[j0 + (k1 - k0)]
         flat = np.array(x.reshape(-1, x.shape[-1]), dtype=float)  # a copy: the kernel works in place
+        compiling = False
         if not self._announced:
             self._announced = True
             from .compiled import dispatcher_will_compile, log
-            if dispatcher_will_compile(advance_pieces):
+            compiling = dispatcher_will_compile(advance_pieces)
+            if compiling:
                 log.info("compiling the numba plant kernel (the first run on this machine does it once; later runs "
                          "load it)…")
+                start = time.perf_counter()
         advance_pieces(flat, self.N, self.A, self.mass, self.J, self.Jinv, self.rotating, self.w_frame,
                        self.origin, self.has_origin, self.kinds, self.mus, cycle.piece_h[a:b], cycle.piece_out[a:b],
                        cycle.forces, cycle.force_is_body, cycle.torques)
+        if compiling:
+            log.info("compiled the numba plant kernel in %.1f s", time.perf_counter() - start)
         return flat.reshape(x.shape)
 
     def held_at(self, k: int, memory):
@@ -383,6 +389,15 @@ class _HeldOutputs:
 
     def index(self, t: float) -> int:
         return self.indices(np.array([t]))[0]
+
+
+def _frame_refusal(frame) -> str:
+    from ..frames import LVLHFrame
+
+    if isinstance(frame, LVLHFrame):
+        return "has no plant form: its reference orbit is elliptic or propagated (its rate varies)"
+    return "has no plant form: non-rotating axes that move with the reference orbit (the plant kernel has " \
+        "inertial axes fixed in deep space or at the Earth's centre, and a circular orbit's LVLH)"
 
 
 def frame_plant_forms(frame) -> frozenset[str]:
