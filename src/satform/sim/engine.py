@@ -15,7 +15,11 @@ A *model* (see :class:`satform.sim.model.Model`) exposes
   whole fixed-step RK4 run in a compiled kernel, returning ``(times, records, final memory)``
   with the records :meth:`record` would give, or None where the model has no kernel. RK4 uses
   it unless ``run_model(..., compiled=False)`` or ``RK4(compiled=False)``; ``stats["kernel"]``
-  says which path ran ("numba" or "numpy") and ``stats["compiled_path"]`` why.
+  says which path ran ("numba", "numba-plant" or "numpy") and ``stats["compiled_path"]`` why.
+
+Without a whole-run kernel, a sampled model whose plant has the ``plant`` compiled form
+(:mod:`satform.sim.plant_kernel`) runs this module's RK4 loop with the steps between events
+(samples, records, the end) in that kernel, the flight software in Python ("numba-plant").
 
 The engine knows nothing of any paper.
 """
@@ -239,7 +243,7 @@ def _batched_fd_jacobian(model, t: float, y: np.ndarray, shape: tuple) -> np.nda
     return ((f[1:] - f[0]) / step[:, None]).T
 
 
-def _plant_stepper(model, integ: RK4, duration_s: float):
+def _plant_stepper(model, integ: RK4):
     """The compiled plant's stepper for ``model`` (or None) and the reason, in words."""
     from .plant_kernel import PlantStepper
 
@@ -279,7 +283,7 @@ def run_model(model, duration_s: float, *, integrator: RK4 | Stiff, record_inter
     else:
         stepper = None
         if isinstance(integrator, RK4) and compiled and integrator.compiled:
-            stepper, plant_reason = _plant_stepper(model, integrator, duration_s)
+            stepper, plant_reason = _plant_stepper(model, integrator)
             reason = f"{plant_reason}; no whole-run kernel: {reason.removeprefix('numpy: ')}" if stepper is not None \
                 else f"{reason}; plant kernel: {plant_reason}"
         if isinstance(integrator, RK4):
