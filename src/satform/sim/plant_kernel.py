@@ -219,8 +219,7 @@ class PlantStepper:
     """Advances a :class:`~satform.sim.model.FormationModel`'s plant between the engine's events
     (samples, records, the end) in the compiled kernel; see the module docstring.
 
-    Build it with :meth:`for_model`, which returns None (and the reason) where a component has no
-    ``plant`` form.
+    The engine builds one for a run where :meth:`refuses` finds no reason not to.
     """
 
     def __init__(self, model, step_s: float, sample_every: int):
@@ -254,7 +253,9 @@ class PlantStepper:
         plant, fsw = model.plant, model.fsw
         if fsw.period_s is None:
             return "the flight software is continuous (evaluated inside the derivative)"
-        if type(plant) is not Plant or plant.torques or plant.devices:
+        if type(plant) is not Plant:
+            return f"the plant {type(plant).__name__} is not satform's Plant"
+        if plant.torques or plant.devices:
             return "environment torques and devices (reaction wheels) have no plant form"
         if KERNEL not in frame_plant_forms(plant.frame):
             return f"reference frame {plant.frame.name!r} {_frame_refusal(plant.frame)}"
