@@ -62,7 +62,7 @@ class TwoBodyGravity(ForceModel):
     needs_earth: ClassVar[bool] = True
     Spec: ClassVar[type] = TwoBodySpec
     perturbation: ClassVar[bool] = False
-    compiled: ClassVar[frozenset[str]] = frozenset({"plant"})
+    compiled: ClassVar[frozenset[str]] = frozenset({"plant", "vs_continuous"})
 
     def __init__(self, frame, mu: float = MU_EARTH):
         _need_earth(frame, "environment.forces: two_body")
@@ -97,7 +97,7 @@ class LinearizedGravity(ForceModel):
     needs_earth: ClassVar[bool] = True
     Spec: ClassVar[type] = LinearizedGravitySpec
     perturbation: ClassVar[bool] = False
-    compiled: ClassVar[frozenset[str]] = frozenset({"plant"})
+    compiled: ClassVar[frozenset[str]] = frozenset({"plant", "vs_continuous"})
 
     def __init__(self, frame, mu: float = MU_EARTH):
         _need_earth(frame, "environment.forces: cw")

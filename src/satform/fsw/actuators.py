@@ -94,7 +94,7 @@ class IdealActuator(Actuator):
     type_name: ClassVar[str] = "ideal"
     Spec: ClassVar[type] = IdealSpec
     batchable: ClassVar[bool] = True
-    compiled: ClassVar[frozenset[str]] = frozenset({"rigid_bodies", "attitude_sync", "plant"})
+    compiled: ClassVar[frozenset[str]] = frozenset({"rigid_bodies", "attitude_sync", "plant", "vs_continuous"})
     continuous_ok: ClassVar[bool] = True
     records: ClassVar[dict[str, Var]] = _BODY_FORCE
 

@@ -57,7 +57,7 @@ class DirectEstimator(Component):
     type_name: ClassVar[str] = "direct"
     Spec: ClassVar[type] = DirectSpec
     batchable: ClassVar[bool] = True
-    compiled: ClassVar[frozenset[str]] = frozenset({"rigid_bodies", "attitude_sync"})
+    compiled: ClassVar[frozenset[str]] = frozenset({"rigid_bodies", "attitude_sync", "vs_continuous"})
 
     @classmethod
     def build(cls, spec, context) -> "DirectEstimator":

@@ -172,6 +172,7 @@ class VirtualStructureGuidance(Guidance):
     static_records: ClassVar[dict[str, Var]] = _TARGET_RECORDS
     satellite_keys: ClassVar[tuple[str, ...]] = ("offset_m", "initial_offset_m", "offset_attitude_quat")
     continuous_ok: ClassVar[bool] = True
+    compiled: ClassVar[frozenset[str]] = frozenset({"vs_continuous"})  # continuous only (sim.vs_kernel)
     figures: ClassVar[tuple[FigureSpec, ...]] = (
         FigureSpec("fig1_paths_3d.png", (("position", "vs_position"),), f"{_VS}:_fig1_paths_3d"),
         FigureSpec("fig2_sat1_quaternion.png", (("attitude", "vs_position"),), f"{_VS}:_fig2_sat1_quaternion"),

@@ -81,7 +81,7 @@ class IdealSensor(Sensor):
     Spec: ClassVar[type] = IdealSensorSpec
     provides: ClassVar[tuple[str, ...]] = CHANNELS
     batchable: ClassVar[bool] = True
-    compiled: ClassVar[frozenset[str]] = KERNELS_ALL
+    compiled: ClassVar[frozenset[str]] = KERNELS_ALL | {"vs_continuous"}
     continuous_ok: ClassVar[bool] = True
 
     @classmethod

@@ -473,7 +473,7 @@ def make_integrator(scenario: Scenario) -> RK4 | Stiff:
     if spec.method == "rk4":
         return RK4(step_s=spec.step_s, compiled=spec.compiled)
     return Stiff(method=spec.method.upper() if spec.method != "lsoda" else "LSODA", rtol=spec.rtol,
-                 atol=spec.atol, max_step_s=spec.max_step_s or float("inf"))
+                 atol=spec.atol, max_step_s=spec.max_step_s or float("inf"), compiled=spec.compiled)
 
 
 def _attitude_parameters(scenario: Scenario) -> str:

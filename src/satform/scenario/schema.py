@@ -82,8 +82,9 @@ def component_union(role: str):
 
 class IntegratorSpec(Strict):
     """``method``: rk4 (fixed step) or a stiff-capable scipy solver (lsoda, bdf, radau).
-    ``compiled``: with rk4, run a compiled (numba) kernel where every component of the scenario
-    has a compiled form (the same results to round-off); false keeps the plain-numpy path."""
+    ``compiled``: run a compiled (numba) kernel where every component of the scenario has a
+    compiled form (with rk4 the same results to round-off; with a stiff solver the same derivative
+    and Jacobian to round-off); false keeps the plain-numpy path."""
 
     method: Literal["rk4", "lsoda", "bdf", "radau"] = "rk4"
     step_s: float = Field(0.1, gt=0)
@@ -100,9 +101,9 @@ class IntegratorSpec(Strict):
             if unread:
                 raise ValueError(f"{', '.join(unread)}: not read by method = 'rk4' (a fixed-step integrator; "
                                  "set step_s)")
-        elif given & {"step_s", "compiled"}:
-            raise ValueError(f"{', '.join(sorted(given & {'step_s', 'compiled'}))}: not read by the variable-step "
-                             f"method {self.method!r} (set rtol, atol, max_step_s)")
+        elif "step_s" in given:
+            raise ValueError(f"step_s: not read by the variable-step method {self.method!r} "
+                             "(set rtol, atol, max_step_s)")
         return self
 
 

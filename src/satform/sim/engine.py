@@ -68,6 +68,10 @@ class _Recorder:
     def __init__(self) -> None:
         self.times: list[float] = []
         self.rows: list[dict[str, np.ndarray]] = []
+        self.columns: dict[str, np.ndarray] | None = None  # records made stacked (T, ...) at once
+
+    def set_columns(self, times, columns: dict[str, np.ndarray]) -> None:
+        self.times, self.columns = [float(t) for t in times], columns
 
     def add(self, t: float, row: dict[str, np.ndarray]) -> None:
         self.times.append(t)
@@ -76,6 +80,8 @@ class _Recorder:
     def stack(self) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """Stacked (T, ...) arrays; each variable's rows are released as it is stacked, so the
         peak memory is the records plus one variable, not twice the records."""
+        if self.columns is not None:
+            return np.asarray(self.times), self.columns
         keys = list(self.rows[0].keys()) if self.rows else []
         return np.asarray(self.times), {k: np.stack([r.pop(k) for r in self.rows]) for k in keys}
 
@@ -167,7 +173,9 @@ def _run_compiled(model, duration_s: float, integ: RK4, record_interval_s: float
 
 
 def _run_stiff(model, duration_s: float, integ: Stiff, record_interval_s: float,
-               progress: ProgressCallback | None) -> tuple[_Recorder, dict]:
+               progress: ProgressCallback | None, pipeline=None) -> tuple[_Recorder, dict]:
+    """The variable-step run; with a ``pipeline`` (:class:`satform.sim.vs_kernel.VSPipeline`) the
+    derivative, the Jacobian and the records come from its compiled kernel."""
     if model.fsw_period_s is not None:
         raise ValueError(
             "integrator.method: a stiff integrator needs continuous flight software "
@@ -192,9 +200,13 @@ def _run_stiff(model, duration_s: float, integ: Stiff, record_interval_s: float,
         if progress is not None and t - last_report[0] >= record_interval_s:
             last_report[0] = t
             progress(min(t, duration_s), duration_s)
+        if pipeline is not None:
+            return pipeline.derivative(t, y)
         return model.derivative(t, model.normalize(y.reshape(shape)), None).ravel()
 
     def jac(t: float, y: np.ndarray) -> np.ndarray:
+        if pipeline is not None:
+            return pipeline.jacobian(t, y)
         return _batched_fd_jacobian(model, t, y, shape)
 
     # A variable-step solver can step over a discontinuity of the derivative (an actuator
@@ -220,9 +232,12 @@ def _run_stiff(model, duration_s: float, integ: Stiff, record_interval_s: float,
              "n_lu_decompositions": totals["nlu"], "n_segments": len(edges) - 1, "message": str(sol.message)}
     memory = model.initial_memory()
     recorder = _Recorder()
-    for t, y in zip(times, states):
-        x = model.normalize(y.reshape(shape))
-        recorder.add(float(t), model.record(float(t), x, memory, None))
+    if pipeline is not None:  # every record from one call of the kernel
+        recorder.set_columns(times, pipeline.records(np.asarray(times, dtype=float), np.stack(states)))
+    else:
+        for t, y in zip(times, states):
+            x = model.normalize(y.reshape(shape))
+            recorder.add(float(t), model.record(float(t), x, memory, None))
     if progress is not None:
         progress(duration_s, duration_s)
     return recorder, stats, memory
@@ -257,6 +272,17 @@ def _plant_stepper(model, integ: RK4):
         "numba plant kernel: the plant between samples compiled, the flight software in Python"
 
 
+def _vs_pipeline(model, reason: str):
+    """The compiled continuous pipeline of ``model`` (or None) and the compiled path's reason."""
+    from .vs_kernel import VSPipeline
+
+    why = VSPipeline.refuses(model)
+    if why is not None:
+        return None, f"{reason}; vs_continuous kernel: {why}"
+    return VSPipeline(model), "numba vs_continuous kernel: the continuous pipeline's derivative, Jacobian and " \
+        "records compiled, the stiff solver in scipy"
+
+
 def run_model(model, duration_s: float, *, integrator: RK4 | Stiff, record_interval_s: float,
               progress: ProgressCallback | None = None, compiled: bool = True) -> Trajectory:
     """Advance ``model`` from t = 0 to ``duration_s`` and record it every ``record_interval_s``.
@@ -274,10 +300,10 @@ def run_model(model, duration_s: float, *, integrator: RK4 | Stiff, record_inter
     if isinstance(integrator, RK4) and compiled and integrator.compiled:
         out = _run_compiled(model, duration_s, integrator, record_interval_s, progress)
         reason = getattr(model, "compiled_reason", "numpy: the model has no compiled form")
-    elif isinstance(integrator, RK4):
+    elif not (compiled and integrator.compiled):
         reason = "numpy: the compiled path is turned off (integrator.compiled = false)"
     else:
-        reason = f"numpy: the variable-step {integrator.describe()['name']} integrator has no compiled kernel"
+        reason = f"numpy: the variable-step {integrator.describe()['name']} integrator has no whole-run kernel"
     if out is not None:
         times, records, stats, memory = out
     else:
@@ -286,14 +312,19 @@ def run_model(model, duration_s: float, *, integrator: RK4 | Stiff, record_inter
             stepper, plant_reason = _plant_stepper(model, integrator)
             reason = f"{plant_reason}; no whole-run kernel: {reason.removeprefix('numpy: ')}" if stepper is not None \
                 else f"{reason}; plant kernel: {plant_reason}"
+        pipeline = None
+        if isinstance(integrator, Stiff) and compiled and integrator.compiled:
+            pipeline, reason = _vs_pipeline(model, reason)
         if isinstance(integrator, RK4):
             recorder, stats, memory = _run_rk4(model, duration_s, integrator, record_interval_s, progress, stepper)
         elif isinstance(integrator, Stiff):
-            recorder, stats, memory = _run_stiff(model, duration_s, integrator, record_interval_s, progress)
+            recorder, stats, memory = _run_stiff(model, duration_s, integrator, record_interval_s, progress,
+                                                 pipeline)
         else:
             raise TypeError(f"unknown integrator {integrator!r}")
         times, records = recorder.stack()
-        stats["kernel"] = "numpy" if stepper is None else "numba-plant"
+        stats["kernel"] = "numba-plant" if stepper is not None else "numba-pipeline" if pipeline is not None \
+            else "numpy"
     stats["compiled_path"] = reason
     wall = _time.perf_counter() - start
     return Trajectory(times, records, integrator.describe(), stats, wall, memory)

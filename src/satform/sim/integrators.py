@@ -33,12 +33,15 @@ class Stiff:
     ``method`` is "LSODA" (switches between Adams and BDF automatically), "BDF" or "Radau".
     Only for continuous flight software (laws evaluated inside the derivative): seed A §4.4
     showed that an explicit adaptive Runge–Kutta stalls on the formation-feedback gains.
+    ``compiled=False`` keeps the plain-numpy derivative even where the model has a compiled one
+    (seed A's continuous pipeline, :mod:`satform.sim.vs_kernel`).
     """
 
     method: str = "LSODA"
     rtol: float = 1e-9
     atol: float = 1e-9
     max_step_s: float = float("inf")
+    compiled: bool = True  # use the model's compiled derivative when it has one (same to round-off)
     name: str = field(default="stiff", init=False)
 
     def describe(self) -> dict:

@@ -55,6 +55,7 @@ class VSTracking(Controller):
     needs: ClassVar[tuple[str, ...]] = ("position", "velocity", "attitude", "angular_velocity")
     needs_guidance: ClassVar[tuple[str, ...]] = ("virtual_structure", "stations")
     continuous_ok: ClassVar[bool] = True
+    compiled: ClassVar[frozenset[str]] = frozenset({"vs_continuous"})
 
     def __init__(self, design, K_r, K_v, K_omega, k_q, *, cancel_orbital_terms: bool = False,
                  max_position_error_m: float | None = None):

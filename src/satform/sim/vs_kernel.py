@@ -1,0 +1,580 @@
+"""Seed A's continuous formation pipeline compiled: the ``vs_continuous`` compiled form.
+
+In the papers' idealized case (continuous flight software, seed A §4–§6) the whole pipeline is
+evaluated inside the derivative: the virtual structure (VS) with formation feedback, the
+satellites' tracking laws and the plant. The stiff solver (LSODA; the damping K_Fv E² reaches
+~3e7 1/s, seed A §4.4) calls that derivative ~10⁴ times and its batched finite-difference
+Jacobian ~10³ times, and the records evaluate it again at every recording time. This kernel
+evaluates the pipeline for a batch of states at their own times in one numba call, so all three
+— the right-hand side, the Jacobian's n + 1 perturbed states and the T recording times — cost
+one call each:
+
+* guidance ``virtual_structure``: desired states (seed A eq. 6), the formation error E with the
+  desired rates in body axes (eqs. 15–17), the VS law with formation feedback (eqs. 8, 12) and
+  the desired accelerations (eq. 7, with the centripetal term or as printed);
+* controller ``vs_tracking`` (eq. 13): the PD force with feed-forward, the Wen–Kreutz-Delgado
+  torque; its options (the cap of the position error, the cancellation of the design model's
+  orbital terms with inertial rates);
+* sensors ``ideal``, estimator ``direct``, actuators ``ideal``;
+* the plant (:func:`satform.sim.plant_kernel._derivative`): inertial axes fixed in deep space or
+  at the Earth's centre, or a circular orbit's LVLH, with ``two_body`` / ``cw`` gravity, quaternions.
+
+Deny by default (DESIGN part C): the kernel runs when the frame and every component declare the
+form and :meth:`VSPipeline.refuses` finds nothing outside it; otherwise the numpy path runs and the
+reason is recorded. Each function mirrors its numpy twin operation for operation where it can
+(``np.linalg.solve`` is a product with the precomputed inverse here), so the two derivatives agree
+to round-off (``tests/test_vs_kernel.py``); a variable-step solver then takes the same steps but
+for the rare step whose error estimate lies within round-off of its tolerance.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from .plant_kernel import _derivative as _plant_derivative
+from .plant_kernel import _rotate
+from .kernels import normalize_attitude
+
+__all__ = ["KERNEL", "VSPipeline", "evaluate_pipeline"]
+
+KERNEL = "vs_continuous"
+
+# indices of the 19-number VS state (satform.control.virtual_structure.VS_SLICES)
+_S, _V, _Q, _W, _XI, _XID = 0, 3, 6, 10, 13, 16
+# gains, stacked (8, 3, 3) in this order
+K_R, K_V, K_FV, K_OMEGA, K_FOMEGA, K_XI, K_XIDOT, K_FXI = range(8)
+_TINY = np.finfo(float).tiny
+
+
+# --------------------------------------------------------------------------- small pieces
+@njit(cache=True)
+def _quat_matrix(x, y, z, w, R):
+    """R(q) into R (3, 3); mirrors attitude.quat_to_matrix."""
+    xx, yy, zz = x * x, y * y, z * z
+    xy, xz, yz = x * y, x * z, y * z
+    wx, wy, wz = w * x, w * y, w * z
+    R[0, 0], R[0, 1], R[0, 2] = 1 - 2 * (yy + zz), 2 * (xy - wz), 2 * (xz + wy)
+    R[1, 0], R[1, 1], R[1, 2] = 2 * (xy + wz), 1 - 2 * (xx + zz), 2 * (yz - wx)
+    R[2, 0], R[2, 1], R[2, 2] = 2 * (xz - wy), 2 * (yz + wx), 1 - 2 * (xx + yy)
+
+
+@njit(cache=True)
+def _mv(M, v, out):
+    """M v into out (3,)."""
+    for r in range(3):
+        out[r] = M[r, 0] * v[0] + M[r, 1] * v[1] + M[r, 2] * v[2]
+
+
+@njit(cache=True)
+def _mtv(M, v, out):
+    """Mᵀ v into out (3,)."""
+    for r in range(3):
+        out[r] = M[0, r] * v[0] + M[1, r] * v[1] + M[2, r] * v[2]
+
+
+@njit(cache=True)
+def _cross(a, b, out):
+    """a × b into out (3,); mirrors attitude.cross."""
+    out[0] = a[1] * b[2] - a[2] * b[1]
+    out[1] = a[2] * b[0] - a[0] * b[2]
+    out[2] = a[0] * b[1] - a[1] * b[0]
+
+
+@njit(cache=True)
+def _quat_product(p, q, out):
+    """p ⊗ q into out (4,) (Hamilton, scalar-last); mirrors attitude.quat_multiply."""
+    c0 = p[1] * q[2] - p[2] * q[1]
+    c1 = p[2] * q[0] - p[0] * q[2]
+    c2 = p[0] * q[1] - p[1] * q[0]
+    out[0] = p[3] * q[0] + q[3] * p[0] + c0
+    out[1] = p[3] * q[1] + q[3] * p[1] + c1
+    out[2] = p[3] * q[2] + q[3] * p[2] + c2
+    out[3] = p[3] * q[3] - (p[0] * q[0] + p[1] * q[1] + p[2] * q[2])
+
+
+@njit(cache=True)
+def _error_quaternion(q, qd, out):
+    """q* ⊗ q^d with its scalar part ≥ 0 into out (4,) (seed A eq. 14); mirrors
+    control.tracking.error_quaternion."""
+    conj = np.empty(4)
+    conj[0], conj[1], conj[2], conj[3] = -q[0], -q[1], -q[2], q[3]
+    _quat_product(conj, qd, out)
+    if out[3] < 0.0:
+        for j in range(4):
+            out[j] = -out[j]
+
+
+@njit(cache=True)
+def _nonsmooth(k, error_sq, rate, out):
+    """``k ‖e‖² r / ‖r‖²`` into out (3,), 0 where ‖r‖² is below the smallest normal float
+    (seed A eq. 12); mirrors control.virtual_structure._nonsmooth_term."""
+    if k == 0.0:
+        out[0], out[1], out[2] = 0.0, 0.0, 0.0
+        return
+    den = rate[0] * rate[0] + rate[1] * rate[1] + rate[2] * rate[2]
+    for j in range(3):
+        out[j] = k * error_sq * (rate[j] / den if den > _TINY else 0.0)
+
+
+@njit(cache=True)
+def _sq3(a, b):
+    """‖a − b‖² of two 3-vectors."""
+    d0, d1, d2 = a[0] - b[0], a[1] - b[1], a[2] - b[2]
+    return d0 * d0 + d1 * d1 + d2 * d2
+
+
+# --------------------------------------------------------------------------- the VS (seed A)
+@njit(cache=True)
+def _vs_derivative(vs, E, gains, k_q, k_p, k_a, k_e, m_F, J_F, J_F_inv, goal, out, gamma):
+    """The VS state's derivative (19,) into out and Γ_v, Γ_ω, Γ_ξ (3, 3, 3) into gamma (seed A
+    eqs. 8, 12, formation feedback Γ = K + K_F E²); mirrors virtual_structure.vs_derivative."""
+    E2 = E * E
+    for r in range(3):
+        for c in range(3):
+            gamma[0, r, c] = gains[K_V, r, c] + gains[K_FV, r, c] * E2
+            gamma[1, r, c] = gains[K_OMEGA, r, c] + gains[K_FOMEGA, r, c] * E2
+            gamma[2, r, c] = gains[K_XIDOT, r, c] + gains[K_FXI, r, c] * E2
+    e_s, e_v, t1, t2, ns = np.empty(3), np.empty(3), np.empty(3), np.empty(3), np.empty(3)
+    for j in range(3):
+        e_s[j] = vs[_S + j] - goal[_S + j]
+        e_v[j] = vs[_V + j] - goal[_V + j]
+    _mv(gains[K_R], e_s, t1)
+    _mv(gamma[0], e_v, t2)
+    _nonsmooth(k_p, e_s[0] * e_s[0] + e_s[1] * e_s[1] + e_s[2] * e_s[2], e_v, ns)
+    for j in range(3):  # seed A eq. 12, translation
+        out[_V + j] = (-t1[j] - t2[j] - ns[j]) / m_F
+        out[_S + j] = vs[_V + j]
+    # rotation: q_eF = q_F* ⊗ q_F^d (shortest), ‖q_F − q_F^d‖² with q_F^d's sign aligned
+    q = vs[_Q:_Q + 4]
+    q_e = np.empty(4)
+    _error_quaternion(q, goal[_Q:_Q + 4], q_e)
+    dot = q[0] * goal[_Q] + q[1] * goal[_Q + 1] + q[2] * goal[_Q + 2] + q[3] * goal[_Q + 3]
+    sign = -1.0 if dot < 0.0 else 1.0
+    e_q2 = 0.0
+    for j in range(4):
+        d = q[j] - sign * goal[_Q + j]
+        e_q2 += d * d
+    w = vs[_W:_W + 3]
+    e_w, h, wh, torque = np.empty(3), np.empty(3), np.empty(3), np.empty(3)
+    for j in range(3):
+        e_w[j] = w[j] - goal[_W + j]
+    _mv(J_F, w, h)
+    _cross(w, h, wh)
+    _mv(gamma[1], e_w, t2)
+    _nonsmooth(k_a, e_q2, e_w, ns)
+    for j in range(3):
+        torque[j] = -wh[j] + k_q * q_e[j] - t2[j] - ns[j]
+    _mv(J_F_inv, torque, t1)
+    for j in range(3):
+        out[_W + j] = t1[j]
+    # expansion (‖ξ̇‖² denominator, the adopted reading)
+    e_xi, e_xid = np.empty(3), np.empty(3)
+    for j in range(3):
+        e_xi[j] = vs[_XI + j] - goal[_XI + j]
+        e_xid[j] = vs[_XID + j] - goal[_XID + j]
+    _mv(gains[K_XI], e_xi, t1)
+    _mv(gamma[2], e_xid, t2)
+    _nonsmooth(k_e, e_xi[0] * e_xi[0] + e_xi[1] * e_xi[1] + e_xi[2] * e_xi[2], e_xid, ns)
+    for j in range(3):
+        out[_XID + j] = -t1[j] - t2[j] - ns[j]
+        out[_XI + j] = vs[_XID + j]
+    # q̇_F = ½ q_F ⊗ [ω_F, 0] (seed A eq. 8), quat_kinematics
+    c0, c1, c2 = q[1] * w[2] - q[2] * w[1], q[2] * w[0] - q[0] * w[2], q[0] * w[1] - q[1] * w[0]
+    out[_Q] = 0.5 * (q[3] * w[0] + c0)
+    out[_Q + 1] = 0.5 * (q[3] * w[1] + c1)
+    out[_Q + 2] = 0.5 * (q[3] * w[2] + c2)
+    out[_Q + 3] = -0.5 * (q[0] * w[0] + q[1] * w[1] + q[2] * w[2])
+
+
+@njit(cache=True)
+def _unit_vs_attitude(vs, T, qn):
+    """The VS attitude normalized into qn (4,) and T = R(q_F) (3, 3), as desired_states and
+    desired_accelerations take them (robust to an integrator's norm drift)."""
+    q = vs[_Q:_Q + 4]
+    n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    for j in range(4):
+        qn[j] = q[j] / n
+    _quat_matrix(qn[0], qn[1], qn[2], qn[3], T)
+
+
+@njit(cache=True)
+def _desired_states(vs, offset, offset_velocity, attitude_offset, rate_offset, pos, vel, att, rate):
+    """Every satellite's desired position, velocity (O axes), attitude (relative to O) and rate
+    (D_i axes) into the (N, ·) arrays (seed A eq. 6); mirrors virtual_structure.desired_states."""
+    T, qn = np.empty((3, 3)), np.empty(4)
+    _unit_vs_attitude(vs, T, qn)
+    w_O, p, a, b, c, wp = np.empty(3), np.empty(3), np.empty(3), np.empty(3), np.empty(3), np.empty(3)
+    _mv(T, vs[_W:_W + 3], w_O)
+    R_DF = np.empty((3, 3))
+    for i in range(offset.shape[0]):
+        for j in range(3):
+            a[j] = vs[_XI + j] * offset[i, j]
+            b[j] = vs[_XID + j] * offset[i, j]
+            c[j] = vs[_XI + j] * offset_velocity[i, j]
+        _mv(T, a, p)
+        _cross(w_O, p, wp)
+        _mv(T, b, a)
+        _mv(T, c, b)
+        for j in range(3):
+            pos[i, j] = vs[_S + j] + p[j]
+            vel[i, j] = vs[_V + j] + wp[j] + a[j] + b[j]
+        _quat_product(qn, attitude_offset[i], att[i])
+        g = attitude_offset[i]
+        _quat_matrix(g[0], g[1], g[2], g[3], R_DF)
+        _mtv(R_DF, vs[_W:_W + 3], a)
+        for j in range(3):
+            rate[i, j] = a[j] + rate_offset[i, j]
+
+
+@njit(cache=True)
+def _desired_accelerations(vs, vs_dot, offset, offset_velocity, attitude_offset, rate_offset, centripetal,
+                           acc, rate_dot):
+    """The desired accelerations (O axes) and rate derivatives (D_i axes) into the (N, 3) arrays
+    (seed A eq. 7, corrected; without the centripetal term as printed where ``centripetal`` is
+    False); mirrors virtual_structure.desired_accelerations."""
+    T, qn = np.empty((3, 3)), np.empty(4)
+    _unit_vs_attitude(vs, T, qn)
+    w, wd = np.empty(3), np.empty(3)
+    _mv(T, vs[_W:_W + 3], w)
+    _mv(T, vs_dot[_W:_W + 3], wd)
+    p, st, dr, u, v, tmp, e = (np.empty(3), np.empty(3), np.empty(3), np.empty(3), np.empty(3), np.empty(3),
+                               np.empty(3))
+    R_DF, c1, c2, c3, c4 = np.empty((3, 3)), np.empty(3), np.empty(3), np.empty(3), np.empty(3)
+    for i in range(offset.shape[0]):
+        for j in range(3):
+            u[j] = vs[_XI + j] * offset[i, j]
+        _mv(T, u, p)
+        for j in range(3):
+            u[j] = vs[_XID + j] * offset[i, j]
+        _mv(T, u, st)
+        for j in range(3):
+            u[j] = vs[_XI + j] * offset_velocity[i, j]
+        _mv(T, u, dr)
+        for j in range(3):
+            u[j] = vs_dot[_XID + j] * offset[i, j]
+        _mv(T, u, v)  # T Ξ̈ s
+        for j in range(3):
+            u[j] = vs[_XID + j] * offset_velocity[i, j]
+        _mv(T, u, e)  # T Ξ̇ v
+        _cross(wd, p, c1)
+        _cross(w, st, c2)
+        _cross(w, dr, c3)
+        for j in range(3):
+            acc[i, j] = vs_dot[_V + j] + c1[j] + 2.0 * c2[j] + v[j] + 2.0 * c3[j] + 2.0 * e[j]
+        if centripetal:
+            _cross(w, p, tmp)
+            _cross(w, tmp, c4)
+            for j in range(3):
+                acc[i, j] = acc[i, j] + c4[j]
+        g = attitude_offset[i]
+        _quat_matrix(g[0], g[1], g[2], g[3], R_DF)
+        _mtv(R_DF, vs[_W:_W + 3], u)  # ω_F in D axes
+        _mtv(R_DF, vs_dot[_W:_W + 3], v)
+        _cross(rate_offset[i], u, c1)
+        for j in range(3):
+            rate_dot[i, j] = v[j] - c1[j]
+
+
+# --------------------------------------------------------------------------- the whole pipeline
+@njit(cache=True)
+def evaluate_pipeline(X, N, vs_at, offset, offset_velocity, attitude_offset, rate_offset, gains, k_qF, k_p, k_a,
+                      k_e, m_F, J_F, J_F_inv, goal, centripetal,
+                      mass_d, J_d, K_r, K_v, K_omega, k_q, cap, cancel,
+                      mass, J, Jinv, rotating, w_frame, origin, has_origin, kinds, mus,
+                      dX, force_out, torque_out, dpos_out, dvel_out, datt_out, E_out, gamma_out):
+    """The continuous pipeline at each state X[b] (B, n), normalized here in place, flat as
+    FormationModel lays it out: [positions (3N), velocities (3N), quaternions (4N), rates (3N), VS (19)], the VS at
+    ``vs_at`` = 13 N. Writes dX (B, n) and what the records need: the applied force (B, N, 3; N,
+    frame axes) and torque (B, N, 3; N·m, body axes), the desired positions, velocities,
+    attitudes (B, N, ·), E (B,) and Γ_v, Γ_ω, Γ_ξ (B, 3, 3, 3).
+
+    VS: geometry (N, ·), gains (8, 3, 3) in the order K_R … K_FXI, scalars, J_F and its inverse,
+    goal (19,). Tracking (eq. 13): design masses (N,) and inertias (N, 3, 3), gains K_r, K_v,
+    K_omega (N, 3, 3), k_q (N,), the position-error cap (m, inf: none), ``cancel`` the orbital
+    terms. Plant: as plant_kernel._derivative (the frame rate w_frame, gravity ``kinds``/``mus``).
+    """
+    pos_d, vel_d, att_d, rate_d = np.empty((N, 3)), np.empty((N, 3)), np.empty((N, 4)), np.empty((N, 3))
+    acc_d, rate_dot_d = np.empty((N, 3)), np.empty((N, 3))
+    vs_dot, gamma = np.empty(19), np.empty((3, 3, 3))
+    q, qe, R_e = np.empty(4), np.empty(4), np.empty((3, 3))
+    w_rel, w_dB, wd_B, e, t1, t2, h = (np.empty(3), np.empty(3), np.empty(3), np.empty(3), np.empty(3),
+                                       np.empty(3), np.empty(3))
+    y, dy, scratch, zero = np.empty(13), np.empty(13), np.empty(22), np.zeros(3)
+    fi, taui, w_d, w_dot_d, frame_D = np.empty(3), np.empty(3), np.empty(3), np.empty(3), np.empty(3)
+    for b in range(X.shape[0]):
+        x = X[b]
+        for i in range(N):  # FormationModel.normalize: unit quaternions, the plant's and the VS's
+            normalize_attitude(x, 6 * N + 4 * i, 4)
+        normalize_attitude(x, vs_at + _Q, 4)
+        vs = x[vs_at:vs_at + 19]
+        _desired_states(vs, offset, offset_velocity, attitude_offset, rate_offset, pos_d, vel_d, att_d, rate_d)
+        # the formation error E (seed A eqs. 15–17), rates compared in body axes
+        E = 0.0
+        for i in range(N):
+            s, v = x[3 * i:3 * i + 3], x[3 * N + 3 * i:3 * N + 3 * i + 3]
+            for j in range(4):
+                q[j] = x[6 * N + 4 * i + j]
+            w = x[10 * N + 3 * i:10 * N + 3 * i + 3]
+            _relative_rate(q, w, rotating, w_frame, w_rel)
+            _error_quaternion(q, att_d[i], qe)
+            _quat_matrix(qe[0], qe[1], qe[2], qe[3], R_e)
+            _mv(R_e, rate_d[i], w_dB)
+            dot = q[0] * att_d[i, 0] + q[1] * att_d[i, 1] + q[2] * att_d[i, 2] + q[3] * att_d[i, 3]
+            sign = -1.0 if dot < 0.0 else 1.0
+            eq = 0.0
+            for j in range(4):
+                d = q[j] - sign * att_d[i, j]
+                eq += d * d
+            E += _sq3(s, pos_d[i]) + _sq3(v, vel_d[i]) + eq + _sq3(w_rel, w_dB)
+        _vs_derivative(vs, E, gains, k_qF, k_p, k_a, k_e, m_F, J_F, J_F_inv, goal, vs_dot, gamma)
+        _desired_accelerations(vs, vs_dot, offset, offset_velocity, attitude_offset, rate_offset, centripetal,
+                               acc_d, rate_dot_d)
+        for i in range(N):
+            for j in range(3):
+                y[j] = x[3 * i + j]
+                y[3 + j] = x[3 * N + 3 * i + j]
+                y[10 + j] = x[10 * N + 3 * i + j]
+            for j in range(4):
+                y[6 + j] = x[6 * N + 4 * i + j]
+                q[j] = y[6 + j]
+            w = y[10:13]
+            _tracking_force(y, pos_d[i], vel_d[i], acc_d[i], mass_d[i], K_r[i], K_v[i], cap, e, t1, t2, fi)
+            if cancel:  # the design model's natural acceleration (no force, no torque) fed back
+                _plant_derivative(y, 4, mass_d[i], J_d[i], J_d[i], rotating, w_frame, origin, has_origin, kinds,
+                                  mus, zero, False, zero, dy, scratch)
+                for j in range(3):
+                    fi[j] = fi[j] - mass_d[i] * dy[3 + j]
+            # the torque of seed A eq. 13, on rates relative to the frame, or on inertial rates with
+            # the frame's rate fed forward (ω^d_I = ω^d + R_DO ω_OI, its derivative −ω^d × R_DO ω_OI)
+            for j in range(3):
+                w_d[j], w_dot_d[j] = rate_d[i, j], rate_dot_d[i, j]
+            if cancel and rotating:
+                _rotate_conj(att_d[i], w_frame, frame_D)
+                _cross(w_d, frame_D, t1)
+                for j in range(3):
+                    w_dot_d[j] = w_dot_d[j] - t1[j]
+                    w_d[j] = w_d[j] + frame_D[j]
+                for j in range(3):
+                    w_rel[j] = w[j]
+            else:
+                _relative_rate(q, w, rotating, w_frame, w_rel)
+            _tracking_torque(J_d[i], w_dot_d, w_rel, w_d, q, att_d[i], k_q[i], K_omega[i], qe, R_e, w_dB, wd_B,
+                             h, t1, t2, taui)
+            _plant_derivative(y, 4, mass[i], J[i], Jinv[i], rotating, w_frame, origin, has_origin, kinds, mus,
+                              fi, False, taui, dy, scratch)
+            for j in range(3):
+                dX[b, 3 * i + j] = dy[j]
+                dX[b, 3 * N + 3 * i + j] = dy[3 + j]
+                dX[b, 10 * N + 3 * i + j] = dy[10 + j]
+                force_out[b, i, j] = fi[j]
+                torque_out[b, i, j] = taui[j]
+                dpos_out[b, i, j] = pos_d[i, j]
+                dvel_out[b, i, j] = vel_d[i, j]
+            for j in range(4):
+                dX[b, 6 * N + 4 * i + j] = dy[6 + j]
+                datt_out[b, i, j] = att_d[i, j]
+        for j in range(19):
+            dX[b, vs_at + j] = vs_dot[j]
+        E_out[b] = E
+        for k in range(3):
+            for r in range(3):
+                for c in range(3):
+                    gamma_out[b, k, r, c] = gamma[k, r, c]
+
+
+@njit(cache=True)
+def _rotate_conj(q, v, out):
+    """R(q)ᵀ v into out (3,): attitude.quat_rotate of q's conjugate."""
+    _rotate(-q[0], -q[1], -q[2], q[3], v[0], v[1], v[2], out)
+
+
+@njit(cache=True)
+def _relative_rate(q, w, rotating, w_frame, out):
+    """ω_BO = ω − R(q)ᵀ ω_frame (body axes) into out; mirrors DesignModel.relative_rate."""
+    if rotating:
+        _rotate_conj(q, w_frame, out)
+        out[0], out[1], out[2] = w[0] - out[0], w[1] - out[1], w[2] - out[2]
+    else:
+        out[0], out[1], out[2] = w[0], w[1], w[2]
+
+
+@njit(cache=True)
+def _tracking_force(y, s_d, v_d, a_d, m, K_r, K_v, cap, e, t1, t2, out):
+    """f = m [a^d − K_r (s − s^d) − K_v (v − v^d)] (seed A eq. 13), the position error seen by
+    K_r capped at ``cap`` (m; inf: none), into out; mirrors control.tracking.tracking_force and
+    VSTracking._tracked_position."""
+    if math.isinf(cap):
+        for j in range(3):
+            e[j] = y[j] - s_d[j]
+    else:
+        g0, g1, g2 = s_d[0] - y[0], s_d[1] - y[1], s_d[2] - y[2]
+        norm = math.sqrt(g0 * g0 + g1 * g1 + g2 * g2)
+        scale = min(1.0, cap / max(norm, cap))
+        e[0], e[1], e[2] = y[0] - (y[0] + g0 * scale), y[1] - (y[1] + g1 * scale), y[2] - (y[2] + g2 * scale)
+    _mv(K_r, e, t1)
+    for j in range(3):
+        e[j] = y[3 + j] - v_d[j]
+    _mv(K_v, e, t2)
+    for j in range(3):
+        out[j] = m * (a_d[j] - t1[j] - t2[j])
+
+
+@njit(cache=True)
+def _tracking_torque(J, w_dot_d, w, w_d, q, q_d, k_q, K_omega, qe, R_e, w_dB, wd_B, h, t1, t2, out):
+    """τ = J R_e ω̇^d + ½ ω × J (ω + R_e ω^d) + k_q q⃗_e − K_ω (ω − R_e ω^d) (seed A eqs. 13–14)
+    into out (body axes); mirrors control.tracking.tracking_torque."""
+    _error_quaternion(q, q_d, qe)
+    _quat_matrix(qe[0], qe[1], qe[2], qe[3], R_e)
+    _mv(R_e, w_d, w_dB)
+    _mv(R_e, w_dot_d, wd_B)
+    _mv(J, wd_B, t1)
+    for j in range(3):
+        h[j] = w[j] + w_dB[j]
+    _mv(J, h, t2)
+    _cross(w, t2, h)
+    for j in range(3):
+        t2[j] = w[j] - w_dB[j]
+    _mv(K_omega, t2, w_dB)
+    for j in range(3):
+        out[j] = (t1[j] + 0.5 * h[j]) + k_q * qe[j] - w_dB[j]
+
+
+# --------------------------------------------------------------------------- the Python side
+class VSPipeline:
+    """The compiled continuous pipeline of one :class:`~satform.sim.model.FormationModel`:
+    ``derivative(t, y)`` and ``jacobian(t, y)`` for the stiff solver and ``records(times,
+    states)`` for the recorder (see the module docstring). Build it where :meth:`refuses` finds
+    no reason not to."""
+
+    def __init__(self, model):
+        from ..frames import LVLHFrame
+        from .plant_kernel import FORCE_CW, FORCE_TWO_BODY
+
+        plant, fsw = model.plant, model.fsw
+        self.model = model
+        N = self.N = plant.n_satellites
+        self.vs_at = plant.state_size
+        self.n_state = plant.state_size + 19  # one run's flat state
+        self.batch = tuple(model.initial_state().shape[:-1])  # () or (B,)
+        g, c = fsw.guidance, fsw.controller
+        geo, gains = g.geometry, g.gains
+        self._vs = (np.ascontiguousarray(geo.offset, dtype=float), np.ascontiguousarray(geo.offset_velocity),
+                    np.ascontiguousarray(geo.attitude_offset), np.ascontiguousarray(geo.angular_velocity_offset),
+                    np.stack([gains.K_r, gains.K_v, gains.K_Fv, gains.K_omega, gains.K_Fomega, gains.K_xi,
+                              gains.K_xidot, gains.K_Fxi]).astype(float),
+                    float(gains.k_q), float(gains.k_p), float(gains.k_a), float(gains.k_e), float(gains.m_F),
+                    np.ascontiguousarray(gains.J_F, dtype=float), np.linalg.inv(gains.J_F),
+                    np.ascontiguousarray(g.goal.as_state()), bool(g.centripetal))
+        design = c.design
+        cap = c.max_position_error_m
+        self._tracking = (np.ascontiguousarray(np.broadcast_to(design.mass_kg, (N,)), dtype=float),
+                          np.ascontiguousarray(np.broadcast_to(design.inertia, (N, 3, 3)), dtype=float),
+                          _per_satellite_matrix(c.K_r, N), _per_satellite_matrix(c.K_v, N),
+                          _per_satellite_matrix(c.K_omega, N),
+                          np.ascontiguousarray(np.broadcast_to(c.k_q, (N,)), dtype=float),
+                          math.inf if cap is None else float(cap),
+                          bool(c.cancel_orbital_terms and design.has_orbital_terms))
+        frame = plant.frame
+        rotating = isinstance(frame, LVLHFrame)
+        origin = frame.origin_from_earth(0.0) if frame.has_earth else None
+        self._plant = (np.ascontiguousarray(plant.mass_kg, dtype=float),
+                       np.ascontiguousarray(np.broadcast_to(plant.inertia, (N, 3, 3)), dtype=float),
+                       np.ascontiguousarray(np.broadcast_to(plant._inertia_inv, (N, 3, 3)), dtype=float),
+                       rotating, np.array(frame.rate, dtype=float) if rotating else np.zeros(3),
+                       np.zeros(3) if origin is None else np.array(origin, dtype=float), origin is not None,
+                       np.array([FORCE_TWO_BODY if f.type_name == "two_body" else FORCE_CW for f in plant.forces],
+                                dtype=np.int64),
+                       np.array([f.mu for f in plant.forces], dtype=float))
+        self.n_evaluations = 0
+
+    @classmethod
+    def refuses(cls, model) -> str | None:
+        """Why the kernel cannot run ``model`` (None when it can)."""
+        from ..components.registry import compiled_forms
+        from ..dynamics.plant import Plant
+        from .plant_kernel import frame_plant_forms
+
+        plant, fsw = getattr(model, "plant", None), getattr(model, "fsw", None)
+        if plant is None or fsw is None:
+            return "the model is not a plant with flight software"
+        if fsw.period_s is not None:
+            return "the flight software is sampled (the plant kernel's case)"
+        if type(plant) is not Plant:
+            return f"the plant {type(plant).__name__} is not satform's Plant"
+        if plant.torques or plant.devices:
+            return "environment torques and devices have no vs_continuous form"
+        if plant.attitude_parameters != "quaternion":
+            return "MRP attitude (the stiff solver needs quaternions)"
+        if "plant" not in frame_plant_forms(plant.frame):
+            return f"reference frame {plant.frame.name!r} has a rate that varies or axes that move with the orbit"
+        for c in (*plant.forces, *fsw.components):
+            if KERNEL not in compiled_forms(c):
+                return f"{c.describe() if hasattr(c, 'describe') else type(c).__name__} has no vs_continuous form"
+        if fsw.shapers or fsw.faults or fsw.network is not None:
+            return "command shapers, faults and networks have no vs_continuous form"
+        if fsw.guidance is None or getattr(fsw.guidance, "continuous_size", 0) != 19:
+            return "the guidance is not the continuous virtual structure"
+        return None
+
+    def _evaluate(self, X: np.ndarray):
+        """The pipeline at each row of X (B, n), already normalized; see evaluate_pipeline."""
+        B, N = X.shape[0], self.N
+        dX = np.empty_like(X)
+        out = (np.empty((B, N, 3)), np.empty((B, N, 3)), np.empty((B, N, 3)), np.empty((B, N, 3)),
+               np.empty((B, N, 4)), np.empty(B), np.empty((B, 3, 3, 3)))
+        evaluate_pipeline(X, N, self.vs_at, *self._vs, *self._tracking, *self._plant, dX, *out)
+        self.n_evaluations += B
+        return dX, out
+
+    def _rows(self, y: np.ndarray) -> np.ndarray:
+        """A copy of y as rows (…, n₁) of one run's flat state each (the kernel normalizes them)."""
+        return np.array(y.reshape(-1, self.n_state), dtype=float, order="C")
+
+    def derivative(self, t: float, y: np.ndarray) -> np.ndarray:
+        """dy/dt of the flat state y (B·n₁,) of B runs at t, as
+        ``FormationModel.derivative(t, normalize(y), None)`` gives it (the accepted pipelines do
+        not depend on t: the frames' rates are constant)."""
+        return self._evaluate(self._rows(y))[0].reshape(y.shape)
+
+    def jacobian(self, t: float, y: np.ndarray) -> np.ndarray:
+        """The forward-difference Jacobian (n, n) of engine._batched_fd_jacobian, its n + 1
+        states in one call."""
+        n = y.size
+        step = np.sqrt(np.finfo(float).eps) * np.maximum(np.abs(y), 1.0)
+        stacked = np.concatenate([y[None, :], y[None, :] + np.diag(step)])
+        f = self._evaluate(self._rows(stacked))[0].reshape(n + 1, n)
+        return ((f[1:] - f[0]) / step[:, None]).T
+
+    def records(self, times: np.ndarray, states: np.ndarray) -> dict[str, np.ndarray]:
+        """What FormationModel.record gives at each of ``times`` (T,) for the flat states
+        (T, B·n₁), stacked (T, [B,] ...), from one call."""
+        from ..control.virtual_structure import VSState
+
+        model = self.model
+        lead = (len(times),) + self.batch
+        x = self._rows(states)
+        _, outputs = self._evaluate(x)  # x normalized in place
+        force, torque, dpos, dvel, datt, E, gamma = (a.reshape(lead + a.shape[1:]) for a in outputs)
+        s, extra = model.split(x.reshape(lead + (self.n_state,)))
+        vs = VSState.unpack(extra)
+        row = {"position": s.position.copy(), "velocity": s.velocity.copy(), "attitude": s.quaternion().copy(),
+               "angular_velocity": s.angular_velocity.copy(), "force": force, "torque": torque,
+               "desired_position": dpos, "desired_velocity": dvel, "desired_attitude": datt,
+               "vs_position": vs.position.copy(), "vs_velocity": vs.velocity.copy(), "vs_attitude": vs.attitude.copy(),
+               "vs_angular_velocity": vs.angular_velocity.copy(), "vs_expansion": vs.expansion.copy(),
+               "vs_expansion_rate": vs.expansion_rate.copy(), "formation_error": E,
+               "gamma_v": gamma[..., 0, 0, 0].copy(), "gamma_omega": gamma[..., 1, 0, 0].copy(),
+               "gamma_xi": gamma[..., 2, 0, 0].copy()}
+        return model._selected(row)
+
+
+def _per_satellite_matrix(K, N: int) -> np.ndarray:
+    """A tracking gain as (N, 3, 3): a scalar (× I), per-satellite scalars (N,), a matrix, or
+    per-satellite matrices (control.tracking.apply_gain's readings)."""
+    K = np.asarray(K, dtype=float)
+    if K.ndim >= 2 and K.shape[-2:] == (3, 3):
+        return np.ascontiguousarray(np.broadcast_to(K, (N, 3, 3)))
+    return np.ascontiguousarray(np.broadcast_to(K, (N,))[:, None, None] * np.eye(3))
