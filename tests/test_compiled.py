@@ -23,6 +23,14 @@ _SATS = [{"mass_kg": 50.0, "inertia_kg_m2": J, "position_m": [10.0 * i, 0.0, 0.0
           "attitude_mrp": [0.3 - 0.2 * i, 0.1 * i, -0.2], "angular_velocity_rad_s": [0.02, -0.01 * i, 0.03],
           "desired_mrp": [0.1 * i, -0.2, 0.05]} for i, J in enumerate(_J)]
 
+_VS_GUIDANCE = {"type": "virtual_structure",
+                "initial": {"position_m": [1.0, -2.0, 0.5], "velocity_m_s": [0.01, 0.0, -0.02],
+                            "angular_velocity_rad_s": [0.0, 0.004, 0.002], "expansion": [1.0, 1.2, 0.9]},
+                "goal": {"position_m": [20.0, 10.0, -5.0], "attitude_quat": [0.0, 0.0, 0.3826834323650898,
+                                                                            0.9238795325112867],
+                         "expansion": [1.3, 1.0, 1.1]},
+                "gains": {"K_Fv": 0.05, "K_Fomega": 0.01, "K_Fxi": 0.005, "k_q": 0.05, "K_omega": 0.05}}
+
 #: A small scenario each kernel runs: every component of it has that kernel's compiled form.
 BASES = {
     "rigid_bodies": {
@@ -58,9 +66,28 @@ BASES = {
                         "angular_velocity_rad_s": [0.01, -0.02, 0.015]},
                        {"initial_offset_m": [0.0, 0.1, 0.0], "offset_m": [0.0, 0.6, 0.0]},
                        {"initial_offset_m": [0.8, 0.0, 0.1], "offset_m": [0.6, 0.0, 0.0]}]},
+    "vs_continuous": {  # seed A's continuous pipeline on a circular orbit, the VS turning and stretching
+        "name": "vs", "duration_s": 40.0, "record_interval_s": 2.0, "reference_frame": "lvlh",
+        "integrator": {"method": "lsoda", "rtol": 1e-8, "atol": 1e-8},
+        "orbit": {"altitude_m": 700e3, "inclination_deg": 30.0},
+        "environment": {"forces": [{"type": "two_body"}]},
+        "guidance": _VS_GUIDANCE,
+        "controller": {"type": "vs_tracking", "K_r": 0.5, "K_v": 1.1, "K_omega": 4.0, "k_q": 2.0},
+        "satellite_defaults": {"mass_kg": 40.0},
+        "satellites": [{"inertia_kg_m2": J, "position_m": [10.0 * i - 8.0, 3.0 - 2.0 * i, 1.0 + i],
+                        "velocity_m_s": [0.01 * i, -0.02, 0.0], "angular_velocity_rad_s": [0.002, -0.001 * i, 0.003],
+                        "attitude_quat": list(np.array([0.1 * i, -0.05, 0.02, 1.0]) / np.linalg.norm([0.1 * i, -0.05, 0.02, 1.0])), "offset_m": [12.0 - 9.0 * i, 4.0 * i, 2.0 - i],
+                        "offset_attitude_quat": [0.0, np.sin(0.05 * i), 0.0, np.cos(0.05 * i)]} for i, J in enumerate(_J)]},
 }
 #: What the engine's statistics name each kernel.
-KERNEL_STAT = {"rigid_bodies": "numba", "attitude_sync": "numba", "plant": "numba-plant"}
+KERNEL_STAT = {"rigid_bodies": "numba", "attitude_sync": "numba", "plant": "numba-plant",
+               "vs_continuous": "numba-pipeline"}
+
+#: (rtol, atol as a fraction of each record's largest value) of the comparison with numpy. A
+#: fixed-step kernel agrees to round-off. The stiff solver's derivative and Jacobian agree to
+#: round-off (tests/test_vs_kernel.py), but a last-bit change of one error estimate can change a
+#: step of the variable-step solver: its runs agree to its own tolerance (rtol = atol = 1e-8 here).
+TOLERANCE = {"vs_continuous": (1e-6, 1e-6)}
 
 #: The example table of every component with a compiled form (a new compiled component needs one).
 EXAMPLES = {
@@ -80,6 +107,10 @@ EXAMPLES = {
     ("actuator", "thrusters"): {"type": "thrusters", "layout": "spheres", "min_pulse_s": 0.007},  # cuts steps
     ("force", "two_body"): {"type": "two_body"},
     ("force", "cw"): {"type": "cw"},
+    ("guidance", "virtual_structure"): {**_VS_GUIDANCE, "centripetal_feedforward": False,
+                                        "gains": {"K_Fv": 0.1, "k_q": 0.08, "mass": 2.0, "inertia": [1.0, 1.5, 2.0]}},
+    ("controller", "vs_tracking"): {"type": "vs_tracking", "K_r": [0.4, 0.5, 0.6], "K_v": 1.0, "K_omega": 4.0,
+                                    "k_q": 2.0, "cancel_orbital_terms": True, "max_position_error_m": 3.0},
     ("fault", "actuator_outage"): {"type": "actuator_outage", "satellite": 1, "start_s": 1.25, "end_s": 2.55,
                                    "force_scale": 0.3, "torque_scale": 0.5},
     ("fault", "thruster_stuck"): {"type": "thruster_stuck", "satellite": 2, "thruster": 3, "mode": "open",
@@ -141,16 +172,17 @@ def test_compiled_form_matches_its_array_twin(cls, kernel):
     assert traj_slow.stats["kernel"] == "numpy"
     assert set(traj_fast.records) == set(traj_slow.records)
     np.testing.assert_array_equal(traj_fast.times, traj_slow.times)
+    rtol, atol = TOLERANCE.get(kernel, (1e-10, 1e-12))
     for name, a in traj_slow.records.items():
         b = traj_fast.records[name]
         scale = max(float(np.abs(a).max()), 1e-300)
-        np.testing.assert_allclose(b, a, rtol=1e-10, atol=1e-12 * scale, err_msg=name)
+        np.testing.assert_allclose(b, a, rtol=rtol, atol=atol * scale, err_msg=name)
     for name, value in slow.summary["metrics"].items():
         other = fast.summary["metrics"][name]
         if isinstance(value, float):
-            assert other == pytest.approx(value, rel=1e-9, abs=1e-12), name
+            assert other == pytest.approx(value, rel=10 * rtol, abs=atol), name
         elif isinstance(value, list) and value and isinstance(value[0], float):
-            np.testing.assert_allclose(other, value, rtol=1e-9, atol=1e-12, err_msg=name)
+            np.testing.assert_allclose(other, value, rtol=10 * rtol, atol=atol, err_msg=name)
         else:
             assert other == value, name
 

@@ -169,6 +169,7 @@ class VSGains:
     k_e: float = 0.0
     m_F: float = 1.0
     J_F: np.ndarray = field(default_factory=lambda: np.eye(3))
+    J_F_inv: np.ndarray = field(init=False, repr=False, compare=False)  # ω̇_F = J_F⁻¹ (torque), eq. 12
 
     def __post_init__(self):
         for name in ("K_r", "K_v", "K_Fv", "K_omega", "K_Fomega", "K_xi", "K_xidot", "K_Fxi", "J_F"):
@@ -177,6 +178,7 @@ class VSGains:
             object.__setattr__(self, name, float(getattr(self, name)))
         if self.m_F <= 0:
             raise ValueError(f"m_F must be positive, got {self.m_F}")
+        object.__setattr__(self, "J_F_inv", np.linalg.inv(self.J_F))
 
 
 @dataclass(frozen=True)
@@ -477,7 +479,7 @@ def vs_derivative(vs, E, gains: VSGains, goal: VSGoal, *, damping: bool = True):
     e_w = w - goal.angular_velocity
     torque = (-cross(w, _mv(gains.J_F, w)) + gains.k_q * q_e[..., :3]
               - scale * _mv(fb.gamma_omega, e_w) - _nonsmooth_term(gains.k_a, e_q2, e_w))
-    w_dot = np.linalg.solve(gains.J_F, torque[..., None])[..., 0]
+    w_dot = _mv(gains.J_F_inv, torque)
 
     # seed A eq. 12, expansion (‖ξ̇‖² denominator, adopted reading)
     e_xi, e_xid = x.expansion - goal.expansion, x.expansion_rate - goal.expansion_rate

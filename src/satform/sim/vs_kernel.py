@@ -21,8 +21,7 @@ one call each:
 
 Deny by default (DESIGN part C): the kernel runs when the frame and every component declare the
 form and :meth:`VSPipeline.refuses` finds nothing outside it; otherwise the numpy path runs and the
-reason is recorded. Each function mirrors its numpy twin operation for operation where it can
-(``np.linalg.solve`` is a product with the precomputed inverse here), so the two derivatives agree
+reason is recorded. Each function mirrors its numpy twin operation for operation, so the two derivatives agree
 to round-off (``tests/test_vs_kernel.py``); a variable-step solver then takes the same steps but
 for the rare step whose error estimate lies within round-off of its tolerance.
 """
@@ -466,7 +465,7 @@ class VSPipeline:
                     np.stack([gains.K_r, gains.K_v, gains.K_Fv, gains.K_omega, gains.K_Fomega, gains.K_xi,
                               gains.K_xidot, gains.K_Fxi]).astype(float),
                     float(gains.k_q), float(gains.k_p), float(gains.k_a), float(gains.k_e), float(gains.m_F),
-                    np.ascontiguousarray(gains.J_F, dtype=float), np.linalg.inv(gains.J_F),
+                    np.ascontiguousarray(gains.J_F, dtype=float), np.ascontiguousarray(gains.J_F_inv),
                     np.ascontiguousarray(g.goal.as_state()), bool(g.centripetal))
         design = c.design
         cap = c.max_position_error_m
