@@ -225,7 +225,7 @@ def test_two_thousand_satellites_reach_the_shell_without_contact():
 
 
 @pytest.mark.parametrize("speed", ["closing", "relative"])
-def test_kdtree_gives_the_dense_forces_for_the_swarm_configuration(speed):
+def test_grid_and_kdtree_give_the_dense_forces_for_the_swarm_configuration(speed):
     """States of a 200-satellite swarm during its reconfiguration, the built-in CA parameters."""
     sc = _scenario(["duration_s=20", "n_satellites=200", "record_interval_s=2", "swarm.box_m=10.0",
                     "recording.variables=['velocity', 'attitude']", "swarm.min_start_separation_m=0.6"])
@@ -236,6 +236,9 @@ def test_kdtree_gives_the_dense_forces_for_the_swarm_configuration(speed):
         s, v, q = ds.position.values[k], ds.velocity.values[k], ds.attitude.values[k]
         dense = collision_forces(s, v, q, ca, method="dense")
         tree = collision_forces(s, v, q, ca, method="kdtree")
+        grid = collision_forces(s, v, q, ca, method="grid")
+        for field in ("force", "min_distance", "min_pair", "n_inside_margin"):  # the same sums, the same order
+            np.testing.assert_array_equal(getattr(grid, field), getattr(tree, field), err_msg=field)
         active += int(np.abs(dense.force).max() > 0)
         np.testing.assert_allclose(tree.force, dense.force, rtol=1e-12, atol=1e-15)  # N
         assert tree.min_distance == pytest.approx(dense.min_distance, abs=1e-12)  # m

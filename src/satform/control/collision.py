@@ -81,10 +81,10 @@ __all__ = [
 
 _VARIANTS = ("rotated", "los", "eq42")
 _SPEEDS = ("relative", "closing")
-_METHODS = ("auto", "dense", "kdtree")
+_METHODS = ("auto", "dense", "kdtree", "grid")
 #: Centres closer than this (m) are treated as coincident (fallback direction).
 COINCIDENT_M = 1e-9
-#: Above this many satellites ``method="auto"`` uses the KD-tree (when a radius is set).
+#: Above this many satellites ``method="auto"`` uses the grid of cells (when a radius is set).
 DENSE_MAX_N = 64
 #: Target number of pair elements per dense block (bounds memory to a few tens of MB).
 _BLOCK_ELEMENTS = 1_000_000
@@ -323,7 +323,8 @@ def _nearest_of_pairs(x: np.ndarray, pairs: np.ndarray) -> tuple[float, int, int
 
 
 def _kdtree_pairs(s: np.ndarray, radius: float):
-    """Close pairs of every batch element, with flat indices into (M·N); plus nearest pairs.
+    """Close pairs of every batch element by a k-d tree, with flat indices into (M·N) in
+    lexicographic order within each element; plus nearest pairs.
 
     When some pair lies within the radius the nearest pair is among them (no extra query).
     """
@@ -333,9 +334,23 @@ def _kdtree_pairs(s: np.ndarray, radius: float):
     for b in range(m):
         tree = cKDTree(s[b])
         pairs = np.sort(tree.query_pairs(radius, output_type="ndarray"), axis=1)
+        pairs = pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]  # the grid's order: the same sums
         firsts.append(pairs[:, 0] + b * n)
         seconds.append(pairs[:, 1] + b * n)
         nearest.append(_nearest_of_pairs(s[b], pairs) if len(pairs) else _nearest_pair(tree, s[b]))
+    return np.concatenate(firsts), np.concatenate(seconds), nearest
+
+
+def _grid_pairs(s: np.ndarray, radius: float):
+    """:func:`_kdtree_pairs` from a grid of cells (:mod:`satform.control.close_pairs`)."""
+    from .close_pairs import close_pairs, nearest_pair
+    m, n, _ = s.shape
+    firsts, seconds, nearest = [], [], []
+    for b in range(m):
+        i, j = close_pairs(s[b], radius)
+        firsts.append(i + b * n)
+        seconds.append(j + b * n)
+        nearest.append(_nearest_of_pairs(s[b], np.stack([i, j], axis=-1)) if len(i) else nearest_pair(s[b], radius))
     return np.concatenate(firsts), np.concatenate(seconds), nearest
 
 
@@ -347,10 +362,11 @@ def _accumulate(i: np.ndarray, j: np.ndarray, f_ij: np.ndarray, size: int,
     return np.stack([np.bincount(idx, weights=w[:, c], minlength=size) for c in range(3)], axis=-1)
 
 
-def _kdtree(s, v, p: CollisionAvoidance, degraded: np.ndarray):
-    """Pairs within the activation radius from a KD-tree. Arrays as :func:`_dense`."""
+def _sparse(s, v, p: CollisionAvoidance, degraded: np.ndarray, pair_search=_grid_pairs):
+    """Pairs within the activation radius from ``pair_search`` (the grid, or a KD-tree).
+    Arrays as :func:`_dense`."""
     m, n, _ = s.shape
-    i, j, nearest = _kdtree_pairs(s, p.activation_radius_m)
+    i, j, nearest = pair_search(s, p.activation_radius_m)
     sf, vf = s.reshape(m * n, 3), v.reshape(m * n, 3)
     d = sf[i] - sf[j]
     dist = np.linalg.norm(d, axis=-1)
@@ -374,11 +390,11 @@ def _rotate_in_body(force: np.ndarray, attitudes: np.ndarray, rotation: np.ndarr
 def _choose_method(method: str, n: int, p: CollisionAvoidance) -> str:
     if method not in _METHODS:
         raise ValueError(f"method must be one of {_METHODS}, got {method!r}")
-    if method == "kdtree" and p.activation_radius_m is None:
-        raise ValueError("method='kdtree' needs CollisionAvoidance.activation_radius_m to be set")
+    if method in ("kdtree", "grid") and p.activation_radius_m is None:
+        raise ValueError(f"method={method!r} needs CollisionAvoidance.activation_radius_m to be set")
     if method == "auto":
-        use_tree = p.activation_radius_m is not None and n > DENSE_MAX_N
-        return "kdtree" if use_tree else "dense"
+        sparse = p.activation_radius_m is not None and n > DENSE_MAX_N
+        return "grid" if sparse else "dense"
     return method
 
 
@@ -420,10 +436,12 @@ def collision_forces(
         att(B_i/O), scalar-last unit quaternions; needed only by the "rotated" variant.
     params : CollisionAvoidance
         Gains, margin, variant, speed definition, activation radius and cap.
-    method : {"auto", "dense", "kdtree"}
-        Pair search. "dense": all pairs in vectorized blocks; "kdtree": cKDTree pairs within
-        ``activation_radius_m`` (required); "auto": the KD-tree when a radius is set and
-        N > ``DENSE_MAX_N``, else dense. Both give the same forces.
+    method : {"auto", "dense", "grid", "kdtree"}
+        Pair search. "dense": all pairs in vectorized blocks; "grid": the pairs within
+        ``activation_radius_m`` (required) from a grid of cells of that edge
+        (:mod:`satform.control.close_pairs`, O(N)); "kdtree": the same pairs from scipy's
+        cKDTree; "auto": the grid when a radius is set and N > ``DENSE_MAX_N``, else dense.
+        All give the same forces (the grid and the tree to the bit, dense to round-off).
     degraded : array_like (..., N) of bool, optional
         Satellites that cannot be relied on to manoeuvre (a declared actuator failure): a
         healthy satellite paired with one applies twice its pair force (the whole avoidance the
@@ -445,8 +463,12 @@ def collision_forces(
     s3, v3 = s.reshape(-1, n, 3), v.reshape(-1, n, 3)
     dg = np.zeros(s3.shape[:2]) if degraded is None else \
         np.broadcast_to(np.asarray(degraded, dtype=float), s.shape[:-1]).reshape(-1, n)
-    kernel = _kdtree if _choose_method(method, n, params) == "kdtree" and n > 1 else _dense
-    force, (dmin, pi, pj), inside = kernel(s3, v3, params, dg)
+    chosen = _choose_method(method, n, params) if n > 1 else "dense"
+    if chosen == "dense":
+        force, (dmin, pi, pj), inside = _dense(s3, v3, params, dg)
+    else:
+        search = _kdtree_pairs if chosen == "kdtree" else _grid_pairs
+        force, (dmin, pi, pj), inside = _sparse(s3, v3, params, dg, search)
     force = force.reshape(s.shape)
     if q is not None:
         force = _rotate_in_body(force, q, params.rotation_matrix)
@@ -465,9 +487,11 @@ def pairwise_min_distance(
     ----------
     positions : array_like (T, N, 3)
         Trajectories of the centres in any one frame (m).
-    method : {"auto", "dense", "kdtree"}
+    method : {"auto", "dense", "kdtree", "grid"}
         "dense": blocks of the distance matrix (memory bounded, cost N²); "kdtree": a
-        nearest-neighbour query per time (cost ~ N log N); "auto": KD-tree for N > ``DENSE_MAX_N``.
+        nearest-neighbour query per time (cost ~ N log N); "grid": grids of cells, finer to
+        coarser, until one holds a pair (:func:`satform.control.close_pairs.nearest_pair`);
+        "auto": KD-tree for N > ``DENSE_MAX_N``.
 
     Returns
     -------
@@ -484,6 +508,10 @@ def pairwise_min_distance(
     t, n, _ = s.shape
     if n < 2:
         return np.full(t, np.inf), np.full((t, 2), -1, dtype=np.int64)
+    if method == "grid":  # cells of about the mean spacing first
+        from .close_pairs import nearest_pair
+        rows = [nearest_pair(x, max(float(np.ptp(x, axis=0).max()), 1e-9) / n ** (1 / 3)) for x in s]
+        return np.array([r[0] for r in rows]), np.array([r[1:] for r in rows], dtype=np.int64)
     if method == "kdtree" or (method == "auto" and n > DENSE_MAX_N):
         from scipy.spatial import cKDTree
         rows = [_nearest_pair(cKDTree(x), x) for x in s]

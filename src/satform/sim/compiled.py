@@ -15,6 +15,10 @@ Kernels:
   ideal sensors, graph network, adaptive or PD law, saturation) with gravity gradient and the
   bounded disturbance, B runs × N satellites.
 
+Two more kernels run under the engine rather than instead of it: the plant between flight-software
+samples (:mod:`satform.sim.plant_kernel`, form ``plant``) and seed A's continuous pipeline for the
+stiff solver (:mod:`satform.sim.vs_kernel`, form ``vs_continuous``).
+
 Each kernel reproduces the numpy path's records to round-off (``tests/test_compiled.py``, a test
 parametrised over the registry, checks every compiled form against its array twin).
 """

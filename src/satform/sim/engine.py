@@ -15,11 +15,14 @@ A *model* (see :class:`satform.sim.model.Model`) exposes
   whole fixed-step RK4 run in a compiled kernel, returning ``(times, records, final memory)``
   with the records :meth:`record` would give, or None where the model has no kernel. RK4 uses
   it unless ``run_model(..., compiled=False)`` or ``RK4(compiled=False)``; ``stats["kernel"]``
-  says which path ran ("numba", "numba-plant" or "numpy") and ``stats["compiled_path"]`` why.
+  says which path ran ("numba", "numba-plant", "numba-pipeline" or "numpy") and
+  ``stats["compiled_path"]`` why.
 
 Without a whole-run kernel, a sampled model whose plant has the ``plant`` compiled form
 (:mod:`satform.sim.plant_kernel`) runs this module's RK4 loop with the steps between events
-(samples, records, the end) in that kernel, the flight software in Python ("numba-plant").
+(samples, records, the end) in that kernel, the flight software in Python ("numba-plant"). A
+continuous model whose pipeline has the ``vs_continuous`` form (:mod:`satform.sim.vs_kernel`)
+gives the stiff solver a compiled derivative, Jacobian and records ("numba-pipeline").
 
 The engine knows nothing of any paper.
 """
@@ -291,7 +294,8 @@ def run_model(model, duration_s: float, *, integrator: RK4 | Stiff, record_inter
     ``compiled`` is False or the integrator says ``compiled=False``; it gives the numpy path's
     results to round-off. Returns a :class:`Trajectory` whose ``integrator`` field says which
     integrator ran with which settings and whose ``stats`` count the work done (steps,
-    derivative evaluations) and name the path that ran (``stats["kernel"]``: "numba" or "numpy").
+    derivative evaluations) and name the path that ran (``stats["kernel"]``: "numba", "numba-plant",
+    "numba-pipeline" or "numpy").
     """
     if not (duration_s > 0 and math.isfinite(duration_s)):
         raise ValueError(f"duration_s must be a positive finite number, got {duration_s}")

@@ -29,6 +29,7 @@ for the rare step whose error estimate lies within round-off of its tolerance.
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 from numba import njit
@@ -487,7 +488,20 @@ class VSPipeline:
                        np.array([FORCE_TWO_BODY if f.type_name == "two_body" else FORCE_CW for f in plant.forces],
                                 dtype=np.int64),
                        np.array([f.mu for f in plant.forces], dtype=float))
-        self.n_evaluations = 0
+        self._compile_announced()
+
+    def _compile_announced(self) -> None:
+        """Compile (or load) the kernel on the initial state, saying so where it compiles."""
+        from .compiled import dispatcher_will_compile, log
+
+        compiling = dispatcher_will_compile(evaluate_pipeline)
+        if compiling:
+            log.info("compiling the numba kernel 'vs_continuous' (the first run on this machine does it once; "
+                     "later runs load it)…")
+        start = time.perf_counter()
+        self._evaluate(self._rows(np.asarray(self.model.initial_state(), dtype=float)))
+        if compiling:
+            log.info("compiled the numba kernel 'vs_continuous' in %.1f s", time.perf_counter() - start)
 
     @classmethod
     def refuses(cls, model) -> str | None:
@@ -525,7 +539,6 @@ class VSPipeline:
         out = (np.empty((B, N, 3)), np.empty((B, N, 3)), np.empty((B, N, 3)), np.empty((B, N, 3)),
                np.empty((B, N, 4)), np.empty(B), np.empty((B, 3, 3, 3)))
         evaluate_pipeline(X, N, self.vs_at, *self._vs, *self._tracking, *self._plant, dX, *out)
-        self.n_evaluations += B
         return dX, out
 
     def _rows(self, y: np.ndarray) -> np.ndarray:

@@ -1,0 +1,166 @@
+"""Close pairs of points on a uniform grid (cell lists), compiled: the pair search of collision
+avoidance in large swarms.
+
+Points are binned into cubic cells of edge ``r``; every pair closer than ``r`` then lies in the
+same cell or in two neighbouring ones, so each point is compared only with the points of its own
+cell and of the 13 neighbouring cells "ahead" of it (each neighbouring pair of cells once). The
+cost is O(N) for a swarm of bounded density, against the O(N log N) of a k-d tree's build and
+query (``scipy.spatial.cKDTree``), and no tree is built at every control cycle.
+
+The pairs come back in lexicographic order (i < j, sorted by i then j), the order in which the
+collision-avoidance forces are summed, so the forces do not depend on the search structure.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+__all__ = ["close_pairs", "nearest_pair"]
+
+#: Cells per axis beyond which the flat cell index could overflow int64 (the caller falls back).
+_MAX_CELLS = 2 ** 20
+
+
+@njit(cache=True)
+def _cells(x, r, origin, n_cells):
+    """The flat cell index (N,) of every point x (N, 3), cells of edge r from ``origin``."""
+    key = np.empty(x.shape[0], dtype=np.int64)
+    for p in range(x.shape[0]):
+        cx = int(math.floor((x[p, 0] - origin[0]) / r))
+        cy = int(math.floor((x[p, 1] - origin[1]) / r))
+        cz = int(math.floor((x[p, 2] - origin[2]) / r))
+        key[p] = (cx * n_cells[1] + cy) * n_cells[2] + cz
+    return key
+
+
+@njit(cache=True)
+def _grid_pairs(x, r, origin, n_cells, first, second):
+    """Pairs (i, j), i < j, with |x_i − x_j| ≤ r into ``first``, ``second`` (int64, in the
+    order found); returns how many there are (more than the arrays hold: call again, larger).
+
+    The cells are visited in the order of their flat index; for each, the points of the cells
+    ahead of it — the rest of its own z-row (itself and z + 1), and the z-rows y + 1 (x same)
+    and y − 1 … y + 1 (x + 1), each row's three cells z − 1 … z + 1 contiguous in that order —
+    are found by one binary search per row."""
+    key = _cells(x, r, origin, n_cells)
+    order = np.argsort(key)
+    sk = key[order]
+    n = x.shape[0]
+    ny, nz = n_cells[1], n_cells[2]
+    count = 0
+    start = 0
+    while start < n:  # one cell: points order[start:stop]
+        k = sk[start]
+        stop = start
+        while stop < n and sk[stop] == k:
+            stop += 1
+        cz = k % nz
+        cy = (k // nz) % ny
+        cx = k // (nz * ny)
+        z_hi = min(cz + 1, nz - 1)
+        hi = _first_above(sk, (cx * ny + cy) * nz + z_hi)
+        count = _compare(x, order, start, stop, start, hi, r * r, True, first, second, count)  # own cell, z + 1
+        for ax, ay in ((cx, cy + 1), (cx + 1, cy - 1), (cx + 1, cy), (cx + 1, cy + 1)):
+            if ay < 0 or ay >= ny or ax >= n_cells[0]:
+                continue
+            row = (ax * ny + ay) * nz
+            lo = _first_above(sk, row + max(cz - 1, 0) - 1)
+            hi = _first_above(sk, row + z_hi)
+            count = _compare(x, order, start, stop, lo, hi, r * r, False, first, second, count)
+        start = stop
+    return count
+
+
+@njit(cache=True)
+def _first_above(sorted_keys, value):
+    """The first index whose key exceeds ``value`` (binary search)."""
+    lo, hi = 0, sorted_keys.shape[0]
+    while lo < hi:
+        mid = (lo + hi) >> 1
+        if sorted_keys[mid] <= value:
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo
+
+
+@njit(cache=True)
+def _compare(x, order, a0, a1, c0, c1, r2, same_cell, first, second, count):
+    """Every point order[a0:a1] against order[c0:c1] (those after it where the ranges share
+    the first cell); the pairs within √r2 stored from ``count`` on (while they fit); returns the
+    new count."""
+    for a in range(a0, a1):
+        pa = order[a]
+        for c in range(a + 1 if same_cell else c0, c1):
+            pc = order[c]
+            d0 = x[pa, 0] - x[pc, 0]
+            d1 = x[pa, 1] - x[pc, 1]
+            d2 = x[pa, 2] - x[pc, 2]
+            if d0 * d0 + d1 * d1 + d2 * d2 <= r2:
+                if count < first.shape[0]:
+                    first[count], second[count] = min(pa, pc), max(pa, pc)
+                count += 1
+    return count
+
+
+def _grid(x: np.ndarray, r: float):
+    """(origin (3,), cells per axis (3,)) of the grid of edge r over x, or None where the flat
+    cell index could overflow (points spread over more than 2²⁰ cells on an axis)."""
+    lo, hi = x.min(axis=0), x.max(axis=0)
+    n_cells = np.floor((hi - lo) / r).astype(np.int64) + 1
+    if np.any(n_cells > _MAX_CELLS) or not np.all(np.isfinite(lo)):
+        return None
+    return lo, n_cells
+
+
+def close_pairs(x: np.ndarray, r: float) -> tuple[np.ndarray, np.ndarray]:
+    """Pairs of points x (N, 3) at most ``r`` apart (m): (i, j) int64 arrays, i < j, in
+    lexicographic order."""
+    x = np.ascontiguousarray(x, dtype=float)
+    grid = _grid(x, r) if len(x) > 1 else None
+    if grid is None:
+        return _tree_pairs(x, r)
+    size = 8 * len(x)
+    while True:
+        first, second = np.empty(size, dtype=np.int64), np.empty(size, dtype=np.int64)
+        count = _grid_pairs(x, float(r), *grid, first, second)
+        if count <= size:
+            break
+        size = count
+    first, second = first[:count], second[:count]
+    lex = np.lexsort((second, first))
+    return first[lex], second[lex]
+
+
+def _tree_pairs(x: np.ndarray, r: float) -> tuple[np.ndarray, np.ndarray]:
+    """close_pairs by a k-d tree (points spread too far for a grid, or fewer than two)."""
+    if len(x) < 2:
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    from scipy.spatial import cKDTree
+    pairs = np.sort(cKDTree(x).query_pairs(r, output_type="ndarray"), axis=1).astype(np.int64)
+    lex = np.lexsort((pairs[:, 1], pairs[:, 0]))
+    return pairs[lex, 0], pairs[lex, 1]
+
+
+def nearest_pair(x: np.ndarray, r: float) -> tuple[float, int, int]:
+    """The closest two of the points x (N ≥ 2, 3): (distance (m), i, j), i < j, the first in
+    lexicographic order on a tie. The pairs within r, then 2r, 4r, … are searched until some are
+    found: the closest pair is among the first pairs found."""
+    x = np.ascontiguousarray(x, dtype=float)
+    if len(x) < 2:
+        raise ValueError("the nearest pair needs two points at least")
+    span = float(np.max(x.max(axis=0) - x.min(axis=0)))
+    radius = float(r) if r > 0 else max(span, 1.0) / 64.0
+    while True:
+        i, j = close_pairs(x, radius)
+        if len(i) or radius > 2.0 * span:
+            break
+        radius *= 2.0
+    if not len(i):  # every point at one place, or an empty span (r was 0)
+        i, j = np.array([0]), np.array([1])
+    dist = np.linalg.norm(x[i] - x[j], axis=-1)
+    k = int(np.flatnonzero(dist == dist.min())[0])  # the pairs are in lexicographic order
+    return float(dist[k]), int(i[k]), int(j[k])

@@ -1,0 +1,61 @@
+"""The grid pair search (satform.control.close_pairs) against brute force."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from satform.control.close_pairs import close_pairs, nearest_pair
+
+
+def _brute_pairs(x: np.ndarray, r: float) -> set[tuple[int, int]]:
+    d = np.linalg.norm(x[:, None] - x[None], axis=-1)
+    i, j = np.nonzero(np.triu(d <= r, k=1))
+    return set(zip(i.tolist(), j.tolist()))
+
+
+@pytest.mark.parametrize("n, box, r", [(300, 10.0, 1.5), (500, 40.0, 1.5), (200, 2.0, 0.7), (50, 1e4, 3.0),
+                                       (2, 1.0, 0.1), (400, 5.0, 10.0)])
+def test_pairs_are_the_brute_force_pairs_in_lexicographic_order(n, box, r):
+    x = np.random.default_rng(n).uniform(-box, box, (n, 3))
+    i, j = close_pairs(x, r)
+    assert i.dtype == np.int64 and np.all(i < j)
+    assert set(zip(i.tolist(), j.tolist())) == _brute_pairs(x, r)
+    order = np.lexsort((j, i))
+    assert np.array_equal(order, np.arange(len(i)))
+
+
+def test_lattice_points_on_cell_edges_and_coincident_points():
+    """Points on the cell boundaries (a lattice of the cell edge) and duplicates."""
+    g = np.arange(6, dtype=float)
+    x = np.stack(np.meshgrid(g, g, g), axis=-1).reshape(-1, 3) * 1.5
+    x = np.concatenate([x, x[:5]])  # five duplicates
+    i, j = close_pairs(x, 1.5)
+    assert set(zip(i.tolist(), j.tolist())) == _brute_pairs(x, 1.5)
+
+
+def test_points_too_spread_for_a_grid_fall_back_to_a_tree():
+    x = np.array([[0.0, 0.0, 0.0], [0.5, 0.0, 0.0], [1e12, 0.0, 0.0], [1e12, 0.3, 0.0]])
+    i, j = close_pairs(x, 1.0)
+    assert list(zip(i.tolist(), j.tolist())) == [(0, 1), (2, 3)]
+
+
+def test_no_pairs_for_fewer_than_two_points():
+    for x in (np.zeros((0, 3)), np.zeros((1, 3))):
+        i, j = close_pairs(x, 1.0)
+        assert len(i) == len(j) == 0
+
+
+@pytest.mark.parametrize("n, box, r", [(400, 50.0, 1.5), (30, 1e3, 0.5), (2, 10.0, 100.0)])
+def test_nearest_pair_is_the_brute_force_nearest(n, box, r):
+    x = np.random.default_rng(7 + n).uniform(-box, box, (n, 3))
+    d = np.linalg.norm(x[:, None] - x[None], axis=-1)
+    d[np.tril_indices(n)] = np.inf
+    i, j = np.unravel_index(np.argmin(d), d.shape)
+    dist, a, b = nearest_pair(x, r)
+    assert (a, b) == (i, j) and dist == pytest.approx(d[i, j], rel=1e-15)
+
+
+def test_nearest_pair_breaks_ties_lexicographically():
+    x = np.array([[0.0, 0.0, 0.0], [5.0, 0.0, 0.0], [10.0, 0.0, 0.0], [2.0, 0.0, 0.0], [12.0, 0.0, 0.0]])
+    assert nearest_pair(x, 0.1)[1:] == (0, 3)  # (0, 3) and (2, 4) are both 2 m apart
