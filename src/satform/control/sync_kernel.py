@@ -323,21 +323,12 @@ def _stage_environment(env, gravity_gradient, b, t, h, t_end, r0s, dist):
 
 
 @njit(cache=True, error_model="numpy")
-def _stage_torque(y, ia, A, J, u, gravity_gradient, mu, r0s, dist, s, tau):
-    """tau = the total body torque (3,) on state ``y`` at stage time s (0: t, 1: t + h/2, 2: t + h),
-    N·m: :func:`satform.sim.environment_kernels._stage_torque` (control + gravity gradient +
-    disturbance) compiled as a function of its own, called by the four RK4 stages, rather than
-    inlined into each of them."""
-    envk._stage_torque(y, ia, A, J, u, gravity_gradient, mu, r0s, dist, s, tau)
-
-
-@njit(cache=True, error_model="numpy")
-def _rk4_step_satellites(Y, h, ia, A, inertia, inertia_inv, U, gravity_gradient, mu, r0s, dist, k1, k2, k3, k4,
-                         tmp, tau):
+def _rk4_step_satellites(Y, h, ia, A, inertia, inertia_inv, U, gravity_gradient, mu, r0s, dist, ks, tmp, tau):
     """One classical RK4 step of every satellite of one run in place, control torques held,
     environment torques at each stage: :func:`satform.sim.environment_kernels.rk4_step_satellites`
     (engine._run_rk4 with Plant.derivative and Plant.normalize), the same operations in the same
-    order, with the stage torque a call (:func:`_stage_torque`) rather than inlined four times.
+    order, written as a loop over the four stages so that the stage torque (gravity gradient
+    inlined) is compiled in once rather than four times.
 
     Parameters
     ----------
@@ -357,30 +348,23 @@ def _rk4_step_satellites(Y, h, ia, A, inertia, inertia_inv, U, gravity_gradient,
         Reference position (inertial, m) at t, t + h/2, t + h (:func:`_stage_environment`).
     dist : ndarray, shape (N, 3, 3)
         Each satellite's disturbance at those times (body axes, N·m).
-    k1, k2, k3, k4, tmp : ndarray, shape (9 + A,)
-        Scratch; tau (3,) scratch.
+    ks : ndarray, shape (4, 9 + A)
+        Scratch: the stage derivatives k1…k4; tmp (9 + A,) and tau (3,) scratch.
     """
-    m = Y.shape[1]
+    half = 0.5 * h
     for i in range(Y.shape[0]):
         y, J, Jinv, u, d = Y[i], inertia[i], inertia_inv[i], U[i], dist[i]
-        _stage_torque(y, ia, A, J, u, gravity_gradient, mu, r0s, d, 0, tau)
-        _derivative(y, ia, A, J, Jinv, tau, k1)
-        c = 0.5 * h
-        for j in range(m):
-            tmp[j] = y[j] + c * k1[j]
-        _stage_torque(tmp, ia, A, J, u, gravity_gradient, mu, r0s, d, 1, tau)
-        _derivative(tmp, ia, A, J, Jinv, tau, k2)
-        for j in range(m):
-            tmp[j] = y[j] + c * k2[j]
-        _stage_torque(tmp, ia, A, J, u, gravity_gradient, mu, r0s, d, 1, tau)
-        _derivative(tmp, ia, A, J, Jinv, tau, k3)
-        for j in range(m):
-            tmp[j] = y[j] + h * k3[j]
-        _stage_torque(tmp, ia, A, J, u, gravity_gradient, mu, r0s, d, 2, tau)
-        _derivative(tmp, ia, A, J, Jinv, tau, k4)
+        for stage in range(4):  # at t, t + h/2, t + h/2, t + h: stage times s = 0, 1, 1, 2
+            x = y if stage == 0 else tmp
+            envk._stage_torque(x, ia, A, J, u, gravity_gradient, mu, r0s, d, (stage + 1) // 2, tau)
+            _derivative(x, ia, A, J, Jinv, tau, ks[stage])
+            if stage < 3:  # the next stage's state y + c k, c = h/2, h/2, h
+                c = h if stage == 2 else half
+                for j in range(y.shape[0]):
+                    tmp[j] = y[j] + c * ks[stage, j]
         c = h / 6.0
-        for j in range(m):
-            y[j] = y[j] + c * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
+        for j in range(y.shape[0]):
+            y[j] = y[j] + c * (ks[0, j] + 2.0 * ks[1, j] + 2.0 * ks[2, j] + ks[3, j])
         normalize_attitude(y, ia, A)
 
 
@@ -442,8 +426,7 @@ def attitude_sync_rk4(state, law, env, gravity_gradient, inertia, inertia_inv, k
     literally(gravity_gradient)
     B, N, m = state.shape
     ia, A = 6, m - 9
-    Y = np.empty((N, m))
-    k1, k2, k3, k4, tmp, tau = np.empty(m), np.empty(m), np.empty(m), np.empty(m), np.empty(m), np.empty(3)
+    ks, tmp, tau = np.empty((4, m)), np.empty(m), np.empty(3)
     r0s, dist = np.zeros((3, 3)), np.empty((N, 3, 3))
     e_q, e_w = np.empty((N, 3)), np.empty((N, 3))
     s_first = (k_begin + sample_every - 1) // sample_every
@@ -451,9 +434,7 @@ def attitude_sync_rk4(state, law, env, gravity_gradient, inertia, inertia_inv, k
     for b in range(B):
         if bad_step[b] >= 0:
             continue
-        for i in range(N):  # element loops, not Y[:, :] = state[b] (see the compile-time notes)
-            for j in range(m):
-                Y[i, j] = state[b, i, j]
+        Y = state[b]  # the run's states (N, 9 + A), advanced in place
         r = (k_begin + record_every - 1) // record_every
         t_end = math.nan
         for k in range(k_begin, last):
@@ -466,14 +447,11 @@ def attitude_sync_rk4(state, law, env, gravity_gradient, inertia, inertia_inv, k
             if k == n_steps:
                 break
             t_end = _stage_environment(env, gravity_gradient, b, k * h, h, t_end, r0s, dist)
-            _rk4_step_satellites(Y, h, ia, A, inertia, inertia_inv, u[b], gravity_gradient, env.mu, r0s, dist,
-                                 k1, k2, k3, k4, tmp, tau)
+            _rk4_step_satellites(Y, h, ia, A, inertia, inertia_inv, u[b], gravity_gradient, env.mu, r0s, dist, ks,
+                                 tmp, tau)
             if (k % 64 == 0 or k == n_steps - 1) and not _all_finite(Y):
                 bad_step[b] = k + 1
                 break
-        for i in range(N):
-            for j in range(m):
-                state[b, i, j] = Y[i, j]
 
 
 # --------------------------------------------------------------------------- driver

@@ -32,6 +32,7 @@ from ..attitude import (
 from ..components.registry import Component, FigureSpec, Var, register
 from ..components.spec import Gain, Quat, ScenarioWarning, Strict, Vec3, as_matrix, check_gain, unit_quaternion
 from ..control.tracking import error_quaternion
+from ..control.tracking_kernel import SWARM_MIN_N, formation_errors, rows
 from ..control.virtual_structure import (
     VS_STATE_SIZE,
     FormationGeometry,
@@ -238,12 +239,28 @@ class VirtualStructureGuidance(Guidance):
     def reference(self, t: float, nav, vs: np.ndarray) -> Reference:
         q = attitude_quaternion(nav.attitude)
         desired = self._memo("desired", vs, lambda: desired_states(vs, self.geometry))  # seed A eq. 6
-        E = formation_error(nav.position, nav.velocity, q, self.design.relative_rate(nav, q, t),
-                            desired._replace(angular_velocity=desired_rate_in_body(q, desired)))  # eqs. 15–17
+        E = self._formation_error(t, nav, q, desired)  # eqs. 15–17
         vs_dot, fb = vs_derivative(vs, E, self.gains, self.goal)  # seed A eqs. 8, 12
         acc = self._memo("acc", np.concatenate([vs, vs_dot], axis=-1), lambda: desired_accelerations(
             vs, vs_dot, self.geometry, centripetal=self.centripetal))  # seed A eq. 7
         return Reference(desired, acc, state_dot=vs_dot, extras={"E": E, "feedback": fb, "vs": vs})
+
+    def _formation_error(self, t: float, nav, q: np.ndarray, desired) -> np.ndarray:
+        """E (seed A eqs. 15–17) of the navigation state against the desired states, (…); the
+        compiled law for a large swarm (:data:`satform.control.tracking_kernel.SWARM_MIN_N`)."""
+        shape = nav.position.shape
+        if shape[-2] < SWARM_MIN_N:
+            return formation_error(nav.position, nav.velocity, q, self.design.relative_rate(nav, q, t),
+                                   desired._replace(angular_velocity=desired_rate_in_body(q, desired)))
+        w_frame = self.design.frame_rate_at(t)
+        q_shape = shape[:-1] + (4,)
+        E = np.empty(int(np.prod(shape[:-2])))
+        formation_errors(shape[-2], rows(nav.position, shape), rows(nav.velocity, shape), rows(q, q_shape),
+                         rows(nav.angular_velocity, shape), rows(desired.position, shape),
+                         rows(desired.velocity, shape), rows(desired.attitude, q_shape),
+                         rows(desired.angular_velocity, shape), w_frame is not None,
+                         np.zeros(3) if w_frame is None else np.asarray(w_frame, dtype=float), E)
+        return E.reshape(shape[:-2])
 
     def advance(self, vs: np.ndarray, reference: Reference, dt: float) -> np.ndarray:
         """The VS over one period with E held (LSODA: the damping K_Fv E² is stiff, §4.4)."""

@@ -35,8 +35,10 @@ import numpy as np
 from numba import njit
 
 from .plant_kernel import _derivative as _plant_derivative
-from .plant_kernel import _rotate
 from .kernels import normalize_attitude
+from ..control.tracking_kernel import (cross3, error_quaternion, mtv, mv, quat_matrix, quat_product,
+                                      formation_errors, per_satellite_matrix, relative_rate, rotate_conj,
+                                      tracking_force, tracking_torque)
 
 __all__ = ["KERNEL", "VSPipeline", "evaluate_pipeline"]
 
@@ -51,63 +53,6 @@ _TINY = np.finfo(float).tiny
 
 # --------------------------------------------------------------------------- small pieces
 @njit(cache=True)
-def _quat_matrix(x, y, z, w, R):
-    """R(q) into R (3, 3); mirrors attitude.quat_to_matrix."""
-    xx, yy, zz = x * x, y * y, z * z
-    xy, xz, yz = x * y, x * z, y * z
-    wx, wy, wz = w * x, w * y, w * z
-    R[0, 0], R[0, 1], R[0, 2] = 1 - 2 * (yy + zz), 2 * (xy - wz), 2 * (xz + wy)
-    R[1, 0], R[1, 1], R[1, 2] = 2 * (xy + wz), 1 - 2 * (xx + zz), 2 * (yz - wx)
-    R[2, 0], R[2, 1], R[2, 2] = 2 * (xz - wy), 2 * (yz + wx), 1 - 2 * (xx + yy)
-
-
-@njit(cache=True)
-def _mv(M, v, out):
-    """M v into out (3,)."""
-    for r in range(3):
-        out[r] = M[r, 0] * v[0] + M[r, 1] * v[1] + M[r, 2] * v[2]
-
-
-@njit(cache=True)
-def _mtv(M, v, out):
-    """Mᵀ v into out (3,)."""
-    for r in range(3):
-        out[r] = M[0, r] * v[0] + M[1, r] * v[1] + M[2, r] * v[2]
-
-
-@njit(cache=True)
-def _cross(a, b, out):
-    """a × b into out (3,); mirrors attitude.cross."""
-    out[0] = a[1] * b[2] - a[2] * b[1]
-    out[1] = a[2] * b[0] - a[0] * b[2]
-    out[2] = a[0] * b[1] - a[1] * b[0]
-
-
-@njit(cache=True)
-def _quat_product(p, q, out):
-    """p ⊗ q into out (4,) (Hamilton, scalar-last); mirrors attitude.quat_multiply."""
-    c0 = p[1] * q[2] - p[2] * q[1]
-    c1 = p[2] * q[0] - p[0] * q[2]
-    c2 = p[0] * q[1] - p[1] * q[0]
-    out[0] = p[3] * q[0] + q[3] * p[0] + c0
-    out[1] = p[3] * q[1] + q[3] * p[1] + c1
-    out[2] = p[3] * q[2] + q[3] * p[2] + c2
-    out[3] = p[3] * q[3] - (p[0] * q[0] + p[1] * q[1] + p[2] * q[2])
-
-
-@njit(cache=True)
-def _error_quaternion(q, qd, out):
-    """q* ⊗ q^d with its scalar part ≥ 0 into out (4,) (seed A eq. 14); mirrors
-    control.tracking.error_quaternion."""
-    conj = np.empty(4)
-    conj[0], conj[1], conj[2], conj[3] = -q[0], -q[1], -q[2], q[3]
-    _quat_product(conj, qd, out)
-    if out[3] < 0.0:
-        for j in range(4):
-            out[j] = -out[j]
-
-
-@njit(cache=True)
 def _nonsmooth(k, error_sq, rate, out):
     """``k ‖e‖² r / ‖r‖²`` into out (3,), 0 where ‖r‖² is below the smallest normal float
     (seed A eq. 12); mirrors control.virtual_structure._nonsmooth_term."""
@@ -117,13 +62,6 @@ def _nonsmooth(k, error_sq, rate, out):
     den = rate[0] * rate[0] + rate[1] * rate[1] + rate[2] * rate[2]
     for j in range(3):
         out[j] = k * error_sq * (rate[j] / den if den > _TINY else 0.0)
-
-
-@njit(cache=True)
-def _sq3(a, b):
-    """‖a − b‖² of two 3-vectors."""
-    d0, d1, d2 = a[0] - b[0], a[1] - b[1], a[2] - b[2]
-    return d0 * d0 + d1 * d1 + d2 * d2
 
 
 # --------------------------------------------------------------------------- the VS (seed A)
@@ -141,8 +79,8 @@ def _vs_derivative(vs, E, gains, k_q, k_p, k_a, k_e, m_F, J_F, J_F_inv, goal, ou
     for j in range(3):
         e_s[j] = vs[_S + j] - goal[_S + j]
         e_v[j] = vs[_V + j] - goal[_V + j]
-    _mv(gains[K_R], e_s, t1)
-    _mv(gamma[0], e_v, t2)
+    mv(gains[K_R], e_s, t1)
+    mv(gamma[0], e_v, t2)
     _nonsmooth(k_p, e_s[0] * e_s[0] + e_s[1] * e_s[1] + e_s[2] * e_s[2], e_v, ns)
     for j in range(3):  # seed A eq. 12, translation
         out[_V + j] = (-t1[j] - t2[j] - ns[j]) / m_F
@@ -150,7 +88,7 @@ def _vs_derivative(vs, E, gains, k_q, k_p, k_a, k_e, m_F, J_F, J_F_inv, goal, ou
     # rotation: q_eF = q_F* ⊗ q_F^d (shortest), ‖q_F − q_F^d‖² with q_F^d's sign aligned
     q = vs[_Q:_Q + 4]
     q_e = np.empty(4)
-    _error_quaternion(q, goal[_Q:_Q + 4], q_e)
+    error_quaternion(q, goal[_Q:_Q + 4], q_e)
     dot = q[0] * goal[_Q] + q[1] * goal[_Q + 1] + q[2] * goal[_Q + 2] + q[3] * goal[_Q + 3]
     sign = -1.0 if dot < 0.0 else 1.0
     e_q2 = 0.0
@@ -161,13 +99,13 @@ def _vs_derivative(vs, E, gains, k_q, k_p, k_a, k_e, m_F, J_F, J_F_inv, goal, ou
     e_w, h, wh, torque = np.empty(3), np.empty(3), np.empty(3), np.empty(3)
     for j in range(3):
         e_w[j] = w[j] - goal[_W + j]
-    _mv(J_F, w, h)
-    _cross(w, h, wh)
-    _mv(gamma[1], e_w, t2)
+    mv(J_F, w, h)
+    cross3(w, h, wh)
+    mv(gamma[1], e_w, t2)
     _nonsmooth(k_a, e_q2, e_w, ns)
     for j in range(3):
         torque[j] = -wh[j] + k_q * q_e[j] - t2[j] - ns[j]
-    _mv(J_F_inv, torque, t1)
+    mv(J_F_inv, torque, t1)
     for j in range(3):
         out[_W + j] = t1[j]
     # expansion (‖ξ̇‖² denominator, the adopted reading)
@@ -175,8 +113,8 @@ def _vs_derivative(vs, E, gains, k_q, k_p, k_a, k_e, m_F, J_F, J_F_inv, goal, ou
     for j in range(3):
         e_xi[j] = vs[_XI + j] - goal[_XI + j]
         e_xid[j] = vs[_XID + j] - goal[_XID + j]
-    _mv(gains[K_XI], e_xi, t1)
-    _mv(gamma[2], e_xid, t2)
+    mv(gains[K_XI], e_xi, t1)
+    mv(gamma[2], e_xid, t2)
     _nonsmooth(k_e, e_xi[0] * e_xi[0] + e_xi[1] * e_xi[1] + e_xi[2] * e_xi[2], e_xid, ns)
     for j in range(3):
         out[_XID + j] = -t1[j] - t2[j] - ns[j]
@@ -197,7 +135,7 @@ def _unit_vs_attitude(vs, T, qn):
     n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
     for j in range(4):
         qn[j] = q[j] / n
-    _quat_matrix(qn[0], qn[1], qn[2], qn[3], T)
+    quat_matrix(qn[0], qn[1], qn[2], qn[3], T)
 
 
 @njit(cache=True)
@@ -207,24 +145,24 @@ def _desired_states(vs, offset, offset_velocity, attitude_offset, rate_offset, p
     T, qn = np.empty((3, 3)), np.empty(4)
     _unit_vs_attitude(vs, T, qn)
     w_O, p, a, b, c, wp = np.empty(3), np.empty(3), np.empty(3), np.empty(3), np.empty(3), np.empty(3)
-    _mv(T, vs[_W:_W + 3], w_O)
+    mv(T, vs[_W:_W + 3], w_O)
     R_DF = np.empty((3, 3))
     for i in range(offset.shape[0]):
         for j in range(3):
             a[j] = vs[_XI + j] * offset[i, j]
             b[j] = vs[_XID + j] * offset[i, j]
             c[j] = vs[_XI + j] * offset_velocity[i, j]
-        _mv(T, a, p)
-        _cross(w_O, p, wp)
-        _mv(T, b, a)
-        _mv(T, c, b)
+        mv(T, a, p)
+        cross3(w_O, p, wp)
+        mv(T, b, a)
+        mv(T, c, b)
         for j in range(3):
             pos[i, j] = vs[_S + j] + p[j]
             vel[i, j] = vs[_V + j] + wp[j] + a[j] + b[j]
-        _quat_product(qn, attitude_offset[i], att[i])
+        quat_product(qn, attitude_offset[i], att[i])
         g = attitude_offset[i]
-        _quat_matrix(g[0], g[1], g[2], g[3], R_DF)
-        _mtv(R_DF, vs[_W:_W + 3], a)
+        quat_matrix(g[0], g[1], g[2], g[3], R_DF)
+        mtv(R_DF, vs[_W:_W + 3], a)
         for j in range(3):
             rate[i, j] = a[j] + rate_offset[i, j]
 
@@ -238,42 +176,42 @@ def _desired_accelerations(vs, vs_dot, offset, offset_velocity, attitude_offset,
     T, qn = np.empty((3, 3)), np.empty(4)
     _unit_vs_attitude(vs, T, qn)
     w, wd = np.empty(3), np.empty(3)
-    _mv(T, vs[_W:_W + 3], w)
-    _mv(T, vs_dot[_W:_W + 3], wd)
+    mv(T, vs[_W:_W + 3], w)
+    mv(T, vs_dot[_W:_W + 3], wd)
     p, st, dr, u, v, tmp, e = (np.empty(3), np.empty(3), np.empty(3), np.empty(3), np.empty(3), np.empty(3),
                                np.empty(3))
     R_DF, c1, c2, c3, c4 = np.empty((3, 3)), np.empty(3), np.empty(3), np.empty(3), np.empty(3)
     for i in range(offset.shape[0]):
         for j in range(3):
             u[j] = vs[_XI + j] * offset[i, j]
-        _mv(T, u, p)
+        mv(T, u, p)
         for j in range(3):
             u[j] = vs[_XID + j] * offset[i, j]
-        _mv(T, u, st)
+        mv(T, u, st)
         for j in range(3):
             u[j] = vs[_XI + j] * offset_velocity[i, j]
-        _mv(T, u, dr)
+        mv(T, u, dr)
         for j in range(3):
             u[j] = vs_dot[_XID + j] * offset[i, j]
-        _mv(T, u, v)  # T Ξ̈ s
+        mv(T, u, v)  # T Ξ̈ s
         for j in range(3):
             u[j] = vs[_XID + j] * offset_velocity[i, j]
-        _mv(T, u, e)  # T Ξ̇ v
-        _cross(wd, p, c1)
-        _cross(w, st, c2)
-        _cross(w, dr, c3)
+        mv(T, u, e)  # T Ξ̇ v
+        cross3(wd, p, c1)
+        cross3(w, st, c2)
+        cross3(w, dr, c3)
         for j in range(3):
             acc[i, j] = vs_dot[_V + j] + c1[j] + 2.0 * c2[j] + v[j] + 2.0 * c3[j] + 2.0 * e[j]
         if centripetal:
-            _cross(w, p, tmp)
-            _cross(w, tmp, c4)
+            cross3(w, p, tmp)
+            cross3(w, tmp, c4)
             for j in range(3):
                 acc[i, j] = acc[i, j] + c4[j]
         g = attitude_offset[i]
-        _quat_matrix(g[0], g[1], g[2], g[3], R_DF)
-        _mtv(R_DF, vs[_W:_W + 3], u)  # ω_F in D axes
-        _mtv(R_DF, vs_dot[_W:_W + 3], v)
-        _cross(rate_offset[i], u, c1)
+        quat_matrix(g[0], g[1], g[2], g[3], R_DF)
+        mtv(R_DF, vs[_W:_W + 3], u)  # ω_F in D axes
+        mtv(R_DF, vs_dot[_W:_W + 3], v)
+        cross3(rate_offset[i], u, c1)
         for j in range(3):
             rate_dot[i, j] = v[j] - c1[j]
 
@@ -304,6 +242,7 @@ def evaluate_pipeline(X, N, vs_at, offset, offset_velocity, attitude_offset, rat
                                        np.empty(3), np.empty(3))
     y, dy, scratch, zero = np.empty(13), np.empty(13), np.empty(22), np.zeros(3)
     fi, taui, w_d, w_dot_d, frame_D = np.empty(3), np.empty(3), np.empty(3), np.empty(3), np.empty(3)
+    E_one = np.empty(1)
     for b in range(X.shape[0]):
         x = X[b]
         for i in range(N):  # FormationModel.normalize: unit quaternions, the plant's and the VS's
@@ -312,23 +251,10 @@ def evaluate_pipeline(X, N, vs_at, offset, offset_velocity, attitude_offset, rat
         vs = x[vs_at:vs_at + 19]
         _desired_states(vs, offset, offset_velocity, attitude_offset, rate_offset, pos_d, vel_d, att_d, rate_d)
         # the formation error E (seed A eqs. 15–17), rates compared in body axes
-        E = 0.0
-        for i in range(N):
-            s, v = x[3 * i:3 * i + 3], x[3 * N + 3 * i:3 * N + 3 * i + 3]
-            for j in range(4):
-                q[j] = x[6 * N + 4 * i + j]
-            w = x[10 * N + 3 * i:10 * N + 3 * i + 3]
-            _relative_rate(q, w, rotating, w_frame, w_rel)
-            _error_quaternion(q, att_d[i], qe)
-            _quat_matrix(qe[0], qe[1], qe[2], qe[3], R_e)
-            _mv(R_e, rate_d[i], w_dB)
-            dot = q[0] * att_d[i, 0] + q[1] * att_d[i, 1] + q[2] * att_d[i, 2] + q[3] * att_d[i, 3]
-            sign = -1.0 if dot < 0.0 else 1.0
-            eq = 0.0
-            for j in range(4):
-                d = q[j] - sign * att_d[i, j]
-                eq += d * d
-            E += _sq3(s, pos_d[i]) + _sq3(v, vel_d[i]) + eq + _sq3(w_rel, w_dB)
+        formation_errors(N, x[0:3 * N].reshape((N, 3)), x[3 * N:6 * N].reshape((N, 3)),
+                         x[6 * N:10 * N].reshape((N, 4)), x[10 * N:13 * N].reshape((N, 3)), pos_d, vel_d, att_d,
+                         rate_d, rotating, w_frame, E_one)
+        E = E_one[0]
         _vs_derivative(vs, E, gains, k_qF, k_p, k_a, k_e, m_F, J_F, J_F_inv, goal, vs_dot, gamma)
         _desired_accelerations(vs, vs_dot, offset, offset_velocity, attitude_offset, rate_offset, centripetal,
                                acc_d, rate_dot_d)
@@ -341,7 +267,8 @@ def evaluate_pipeline(X, N, vs_at, offset, offset_velocity, attitude_offset, rat
                 y[6 + j] = x[6 * N + 4 * i + j]
                 q[j] = y[6 + j]
             w = y[10:13]
-            _tracking_force(y, pos_d[i], vel_d[i], acc_d[i], mass_d[i], K_r[i], K_v[i], cap, e, t1, t2, fi)
+            tracking_force(y[0:3], y[3:6], pos_d[i], vel_d[i], acc_d[i], mass_d[i], K_r[i], K_v[i], cap, e, t1, t2,
+                           fi)
             if cancel:  # the design model's natural acceleration (no force, no torque) fed back
                 _plant_derivative(y, 4, mass_d[i], J_d[i], J_d[i], rotating, w_frame, origin, has_origin, kinds,
                                   mus, zero, False, zero, dy, scratch)
@@ -352,16 +279,16 @@ def evaluate_pipeline(X, N, vs_at, offset, offset_velocity, attitude_offset, rat
             for j in range(3):
                 w_d[j], w_dot_d[j] = rate_d[i, j], rate_dot_d[i, j]
             if cancel and rotating:
-                _rotate_conj(att_d[i], w_frame, frame_D)
-                _cross(w_d, frame_D, t1)
+                rotate_conj(att_d[i], w_frame, frame_D)
+                cross3(w_d, frame_D, t1)
                 for j in range(3):
                     w_dot_d[j] = w_dot_d[j] - t1[j]
                     w_d[j] = w_d[j] + frame_D[j]
                 for j in range(3):
                     w_rel[j] = w[j]
             else:
-                _relative_rate(q, w, rotating, w_frame, w_rel)
-            _tracking_torque(J_d[i], w_dot_d, w_rel, w_d, q, att_d[i], k_q[i], K_omega[i], qe, R_e, w_dB, wd_B,
+                relative_rate(q, w, rotating, w_frame, w_rel)
+            tracking_torque(J_d[i], w_dot_d, w_rel, w_d, q, att_d[i], k_q[i], K_omega[i], qe, R_e, w_dB, wd_B,
                              h, t1, t2, taui)
             _plant_derivative(y, 4, mass[i], J[i], Jinv[i], rotating, w_frame, origin, has_origin, kinds, mus,
                               fi, False, taui, dy, scratch)
@@ -383,63 +310,6 @@ def evaluate_pipeline(X, N, vs_at, offset, offset_velocity, attitude_offset, rat
             for r in range(3):
                 for c in range(3):
                     gamma_out[b, k, r, c] = gamma[k, r, c]
-
-
-@njit(cache=True)
-def _rotate_conj(q, v, out):
-    """R(q)ᵀ v into out (3,): attitude.quat_rotate of q's conjugate."""
-    _rotate(-q[0], -q[1], -q[2], q[3], v[0], v[1], v[2], out)
-
-
-@njit(cache=True)
-def _relative_rate(q, w, rotating, w_frame, out):
-    """ω_BO = ω − R(q)ᵀ ω_frame (body axes) into out; mirrors DesignModel.relative_rate."""
-    if rotating:
-        _rotate_conj(q, w_frame, out)
-        out[0], out[1], out[2] = w[0] - out[0], w[1] - out[1], w[2] - out[2]
-    else:
-        out[0], out[1], out[2] = w[0], w[1], w[2]
-
-
-@njit(cache=True)
-def _tracking_force(y, s_d, v_d, a_d, m, K_r, K_v, cap, e, t1, t2, out):
-    """f = m [a^d − K_r (s − s^d) − K_v (v − v^d)] (seed A eq. 13), the position error seen by
-    K_r capped at ``cap`` (m; inf: none), into out; mirrors control.tracking.tracking_force and
-    VSTracking._tracked_position."""
-    if math.isinf(cap):
-        for j in range(3):
-            e[j] = y[j] - s_d[j]
-    else:
-        g0, g1, g2 = s_d[0] - y[0], s_d[1] - y[1], s_d[2] - y[2]
-        norm = math.sqrt(g0 * g0 + g1 * g1 + g2 * g2)
-        scale = min(1.0, cap / max(norm, cap))
-        e[0], e[1], e[2] = y[0] - (y[0] + g0 * scale), y[1] - (y[1] + g1 * scale), y[2] - (y[2] + g2 * scale)
-    _mv(K_r, e, t1)
-    for j in range(3):
-        e[j] = y[3 + j] - v_d[j]
-    _mv(K_v, e, t2)
-    for j in range(3):
-        out[j] = m * (a_d[j] - t1[j] - t2[j])
-
-
-@njit(cache=True)
-def _tracking_torque(J, w_dot_d, w, w_d, q, q_d, k_q, K_omega, qe, R_e, w_dB, wd_B, h, t1, t2, out):
-    """τ = J R_e ω̇^d + ½ ω × J (ω + R_e ω^d) + k_q q⃗_e − K_ω (ω − R_e ω^d) (seed A eqs. 13–14)
-    into out (body axes); mirrors control.tracking.tracking_torque."""
-    _error_quaternion(q, q_d, qe)
-    _quat_matrix(qe[0], qe[1], qe[2], qe[3], R_e)
-    _mv(R_e, w_d, w_dB)
-    _mv(R_e, w_dot_d, wd_B)
-    _mv(J, wd_B, t1)
-    for j in range(3):
-        h[j] = w[j] + w_dB[j]
-    _mv(J, h, t2)
-    _cross(w, t2, h)
-    for j in range(3):
-        t2[j] = w[j] - w_dB[j]
-    _mv(K_omega, t2, w_dB)
-    for j in range(3):
-        out[j] = (t1[j] + 0.5 * h[j]) + k_q * qe[j] - w_dB[j]
 
 
 # --------------------------------------------------------------------------- the Python side
@@ -472,8 +342,8 @@ class VSPipeline:
         cap = c.max_position_error_m
         self._tracking = (np.ascontiguousarray(np.broadcast_to(design.mass_kg, (N,)), dtype=float),
                           np.ascontiguousarray(np.broadcast_to(design.inertia, (N, 3, 3)), dtype=float),
-                          _per_satellite_matrix(c.K_r, N), _per_satellite_matrix(c.K_v, N),
-                          _per_satellite_matrix(c.K_omega, N),
+                          per_satellite_matrix(c.K_r, N), per_satellite_matrix(c.K_v, N),
+                          per_satellite_matrix(c.K_omega, N),
                           np.ascontiguousarray(np.broadcast_to(c.k_q, (N,)), dtype=float),
                           math.inf if cap is None else float(cap),
                           bool(c.cancel_orbital_terms and design.has_orbital_terms))
@@ -581,12 +451,3 @@ class VSPipeline:
                "gamma_v": gamma[..., 0, 0, 0].copy(), "gamma_omega": gamma[..., 1, 0, 0].copy(),
                "gamma_xi": gamma[..., 2, 0, 0].copy()}
         return model._selected(row)
-
-
-def _per_satellite_matrix(K, N: int) -> np.ndarray:
-    """A tracking gain as (N, 3, 3): a scalar (× I), per-satellite scalars (N,), a matrix, or
-    per-satellite matrices (control.tracking.apply_gain's readings)."""
-    K = np.asarray(K, dtype=float)
-    if K.ndim >= 2 and K.shape[-2:] == (3, 3):
-        return np.ascontiguousarray(np.broadcast_to(K, (N, 3, 3)))
-    return np.ascontiguousarray(np.broadcast_to(K, (N,))[:, None, None] * np.eye(3))

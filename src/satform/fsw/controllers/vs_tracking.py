@@ -9,6 +9,7 @@ in the attitude law; cap the position error the position gain sees (a cruise spe
 
 from __future__ import annotations
 
+import math
 from typing import ClassVar, Literal
 
 import numpy as np
@@ -18,6 +19,7 @@ from ...attitude import cross, quat_conjugate, quat_rotate
 from ...components.registry import register
 from ...components.spec import Gain, Strict, as_matrix, check_gain
 from ...control.tracking import tracking_force, tracking_torque
+from ...control.tracking_kernel import SWARM_MIN_N, per_satellite_matrix, rows, tracking_commands
 from ..signals import Command, attitude_quaternion
 from .base import Controller
 
@@ -88,6 +90,9 @@ class VSTracking(Controller):
     def command(self, t, nav, reference, memory, link, signals):
         desired, acc = reference.desired, reference.accelerations
         q = attitude_quaternion(nav.attitude)
+        if nav.position.shape[-2] >= SWARM_MIN_N:
+            force, torque = self._swarm_command(t, nav, q, desired, acc)
+            return Command(force, torque, q), memory
         force = tracking_force(self.design.mass_kg, acc.acceleration, nav.position, nav.velocity,
                                self._tracked_position(nav.position, desired.position), desired.velocity,
                                self.K_r, self.K_v)  # seed A eq. 13
@@ -95,6 +100,33 @@ class VSTracking(Controller):
             force = force - self.design.mass_kg[..., None] * self.design.natural_acceleration(t, nav)
         torque = self._torque(t, nav, q, desired, acc)
         return Command(force, torque, q), memory
+
+    def _swarm_command(self, t: float, nav, q: np.ndarray, desired, acc) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`command`'s force and torque from the compiled law (a large swarm), (…, N, 3)."""
+        shape = nav.position.shape
+        n = shape[-2]
+        if getattr(self, "_gain_arrays", (None,))[0] != n:
+            self._gain_arrays = (n, np.ascontiguousarray(np.broadcast_to(self.design.mass_kg, (n,)), dtype=float),
+                                 np.ascontiguousarray(np.broadcast_to(self.design.inertia, (n, 3, 3)), dtype=float),
+                                 per_satellite_matrix(self.K_r, n), per_satellite_matrix(self.K_v, n),
+                                 per_satellite_matrix(self.K_omega, n),
+                                 np.ascontiguousarray(np.broadcast_to(self.k_q, (n,)), dtype=float))
+        _, mass, J, K_r, K_v, K_omega, k_q = self._gain_arrays
+        cancel = self.cancel_orbital_terms and self.design.has_orbital_terms
+        natural = self.design.natural_acceleration(t, nav) if cancel else 0.0
+        w_frame = self.design.frame_rate_at(t)
+        q_shape = shape[:-1] + (4,)
+        force, torque = np.empty((int(np.prod(shape[:-1])), 3)), np.empty((int(np.prod(shape[:-1])), 3))
+        cap = self.max_position_error_m
+        tracking_commands(n, rows(nav.position, shape), rows(nav.velocity, shape), rows(q, q_shape),
+                          rows(nav.angular_velocity, shape), rows(desired.position, shape),
+                          rows(desired.velocity, shape), rows(desired.attitude, q_shape),
+                          rows(desired.angular_velocity, shape), rows(acc.acceleration, shape),
+                          rows(acc.angular_acceleration, shape), mass, J, K_r, K_v, K_omega, k_q,
+                          math.inf if cap is None else float(cap), rows(natural, shape),
+                          bool(self.cancel_orbital_terms), w_frame is not None,
+                          np.zeros(3) if w_frame is None else np.asarray(w_frame, dtype=float), force, torque)
+        return force.reshape(shape), torque.reshape(shape)
 
     def _torque(self, t: float, nav, q: np.ndarray, desired, acc) -> np.ndarray:
         """Seed A eq. 13 torque; with cancellation, on inertial rates with the frame's rate fed
