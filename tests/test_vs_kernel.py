@@ -11,7 +11,6 @@ import numpy as np
 import pytest
 
 import satform
-from satform.control.virtual_structure import FormationGeometry
 from satform.scenario.build import build
 from satform.scenario.loader import validate_scenario
 from satform.sim.engine import _batched_fd_jacobian, run_model

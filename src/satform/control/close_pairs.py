@@ -7,7 +7,8 @@ cell and of the 13 neighbouring cells "ahead" of it (each neighbouring pair of c
 cost is O(N) for a swarm of bounded density, against the O(N log N) of a k-d tree's build and
 query (``scipy.spatial.cKDTree``), and no tree is built at every control cycle.
 
-The pairs come back in lexicographic order (i < j, sorted by i then j), the order in which the
+The method is the cell list of molecular dynamics (Allen & Tildesley 1987, §5.3.2; see
+docs/references.md). The pairs come back in lexicographic order (i < j, sorted by i then j), the order in which the
 collision-avoidance forces are summed, so the forces do not depend on the search structure.
 """
 
