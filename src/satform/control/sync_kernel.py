@@ -19,9 +19,10 @@ One intended difference: the Newton iteration of the k_ω step stops per satelli
 step is negligible (the numpy version iterates until every element of the batch has), a
 difference of order 1e-14 relative.
 
-Compiled with ``cache=True`` (see :mod:`satform.sim.kernels`): about 10 s the first time on a
-machine (once per setting of the gravity-gradient switch, which is compiled in as a constant),
-then loaded from ``__pycache__`` in about 0.3 s; the cache is dropped when ``sim/kernels.py``
+Compiled with ``cache=True`` (see :mod:`satform.sim.kernels`): about 8 s the first time on a
+machine on two shared cores (once per setting of the gravity-gradient switch, which is compiled
+in as a constant; ``benchmarks/cold_start.py``), then loaded from ``__pycache__``; the cache is
+dropped when ``sim/kernels.py``
 or ``sim/environment_kernels.py`` is newer (:func:`~satform.sim.environment_kernels.drop_stale_numba_cache`).
 """
 
@@ -37,7 +38,7 @@ from numba import literally, njit
 from ..attitude import quat_from_mrp
 from ..sim import environment_kernels as envk
 from ..sim import kernels
-from ..sim.kernels import _chunks, _derivative, _is_finite, _mrp_error, _mrp_from_quat_into, _n_records, normalize_attitude
+from ..sim.kernels import _chunks, _is_finite, _mrp_error, _mrp_from_quat_into, _n_records, normalize_attitude
 from .attitude_sync import _NEAR, advance_k_omega
 
 envk.drop_stale_numba_cache(__file__, [kernels.__file__, envk.__file__])
@@ -232,7 +233,7 @@ def sample_law(Y, ia, A, law, noise, first, k_w, k_used, u, mrp_m, w_m, e_q, e_w
     Parameters
     ----------
     Y : ndarray, shape (N, 9 + A)
-        The run's satellite states (see :func:`satform.sim.environment_kernels.rk4_step_environment`).
+        The run's satellite states (see :func:`satform.sim.environment_kernels.rk4_step_satellites`).
     ia, A : int
         Attitude offset and size.
     law : SyncLawArrays
@@ -270,104 +271,6 @@ def sample_law(Y, ia, A, law, noise, first, k_w, k_used, u, mrp_m, w_m, e_q, e_w
 
 
 # --------------------------------------------------------------------------- the kernel
-# Compile-time notes (numba 0.68, issue 15): an array assigned to an array slice (``a[:, 0, :] =
-# b[:, 2, :]``, ``Y[:, :] = state[b]``) makes numba compile its generic broadcasting setitem
-# helpers inside the kernel's compilation, seconds of it on every compile from an empty cache;
-# the copies below are element loops instead (the same values).
-@njit(cache=True, error_model="numpy")
-def _stage_environment(env, gravity_gradient, b, t, h, t_end, r0s, dist):
-    """:func:`satform.sim.environment_kernels.stage_environment` with element-loop copies: the
-    environment torques of run b at the RK4 stage times t, t + h/2, t + h.
-
-    When ``t`` equals the previous step's last stage time ``t_end`` (bit for bit), that stage's
-    values are reused for the first stage instead of evaluated again (the same numbers).
-
-    Parameters
-    ----------
-    env : EnvironmentArrays
-    gravity_gradient : bool
-        ``env.gravity_gradient`` (a compile-time constant, see :func:`attitude_sync_rk4`).
-    b : int
-        Run index.
-    t, h : float
-        Step start and length, s.
-    t_end : float
-        The previous call's t + h for this run (NaN: none).
-    r0s : ndarray, shape (3, 3)
-        In/out: r0 at each stage time (rows), inertial, m (left as is without gravity gradient).
-    dist : ndarray, shape (N, 3, 3)
-        In/out: the disturbance of each satellite (axis 0) at each stage time (axis 1), body
-        axes, N·m.
-
-    Returns
-    -------
-    float
-        t + h, the ``t_end`` of the next call.
-    """
-    times = (t, t + 0.5 * h, t + h)
-    constant, amplitudes, frequencies, phases = env.constant, env.amplitudes, env.frequencies, env.phases
-    first = 0
-    if t == t_end:
-        for j in range(3):
-            r0s[0, j] = r0s[2, j]
-        for i in range(dist.shape[0]):
-            for j in range(3):
-                dist[i, 0, j] = dist[i, 2, j]
-        first = 1
-    for s in range(first, 3):
-        envk._reference_position(gravity_gradient, env.arg_latitude0, env.mean_motion, env.radius_m, env.plane,
-                                 times[s], r0s, s)
-        for i in range(dist.shape[0]):
-            envk._disturbance(constant, amplitudes, frequencies, phases, b, i, times[s], dist, s)
-    return times[2]
-
-
-@njit(cache=True, error_model="numpy")
-def _rk4_step_satellites(Y, h, ia, A, inertia, inertia_inv, U, gravity_gradient, mu, r0s, dist, ks, tmp, tau):
-    """One classical RK4 step of every satellite of one run in place, control torques held,
-    environment torques at each stage: :func:`satform.sim.environment_kernels.rk4_step_satellites`
-    (engine._run_rk4 with Plant.derivative and Plant.normalize), the same operations in the same
-    order, written as a loop over the four stages so that the stage torque (gravity gradient
-    inlined) is compiled in once rather than four times.
-
-    Parameters
-    ----------
-    Y : ndarray, shape (N, 9 + A)
-        States ``[r (3) m, v (3) m/s, attitude (A), ω (3) rad/s]``, inertial frame / body axes.
-    h : float
-        Step, s.
-    ia, A : int
-        Offset (6) and size (4 quaternion, 3 MRP) of the attitude.
-    inertia, inertia_inv : ndarray, shape (N, 3, 3)
-        J and J⁻¹, body axes, kg·m² and 1/(kg·m²).
-    U : ndarray, shape (N, 3)
-        Held control torques, body axes, N·m.
-    gravity_gradient : bool
-        Whether the gravity-gradient torque acts (a compile-time constant); mu : float, m³/s².
-    r0s : ndarray, shape (3, 3)
-        Reference position (inertial, m) at t, t + h/2, t + h (:func:`_stage_environment`).
-    dist : ndarray, shape (N, 3, 3)
-        Each satellite's disturbance at those times (body axes, N·m).
-    ks : ndarray, shape (4, 9 + A)
-        Scratch: the stage derivatives k1…k4; tmp (9 + A,) and tau (3,) scratch.
-    """
-    half = 0.5 * h
-    for i in range(Y.shape[0]):
-        y, J, Jinv, u, d = Y[i], inertia[i], inertia_inv[i], U[i], dist[i]
-        for stage in range(4):  # at t, t + h/2, t + h/2, t + h: stage times s = 0, 1, 1, 2
-            x = y if stage == 0 else tmp
-            envk._stage_torque(x, ia, A, J, u, gravity_gradient, mu, r0s, d, (stage + 1) // 2, tau)
-            _derivative(x, ia, A, J, Jinv, tau, ks[stage])
-            if stage < 3:  # the next stage's state y + c k, c = h/2, h/2, h
-                c = h if stage == 2 else half
-                for j in range(y.shape[0]):
-                    tmp[j] = y[j] + c * ks[stage, j]
-        c = h / 6.0
-        for j in range(y.shape[0]):
-            y[j] = y[j] + c * (ks[0, j] + 2.0 * ks[1, j] + 2.0 * ks[2, j] + ks[3, j])
-        normalize_attitude(y, ia, A)
-
-
 @njit(cache=True, error_model="numpy")
 def _record(Y, k_w, u, mrp_m, w_m, r, b, rec_y, rec_u, rec_mrp, rec_w, rec_k):
     for i in range(Y.shape[0]):
@@ -446,9 +349,9 @@ def attitude_sync_rk4(state, law, env, gravity_gradient, inertia, inertia_inv, k
                 r += 1
             if k == n_steps:
                 break
-            t_end = _stage_environment(env, gravity_gradient, b, k * h, h, t_end, r0s, dist)
-            _rk4_step_satellites(Y, h, ia, A, inertia, inertia_inv, u[b], gravity_gradient, env.mu, r0s, dist, ks,
-                                 tmp, tau)
+            t_end = envk.stage_environment(env, gravity_gradient, b, k * h, h, t_end, r0s, dist)
+            envk.rk4_step_satellites(Y, h, ia, A, inertia, inertia_inv, u[b], gravity_gradient, env.mu, r0s, dist, ks,
+                                     tmp, tau)
             if (k % 64 == 0 or k == n_steps - 1) and not _all_finite(Y):
                 bad_step[b] = k + 1
                 break

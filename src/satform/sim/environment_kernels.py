@@ -32,7 +32,7 @@ from . import kernels
 from .kernels import _derivative, normalize_attitude
 
 __all__ = ["drop_stale_numba_cache", "EnvironmentArrays", "environment_arrays", "quaternion_of",
-           "stage_environment", "rk4_step_environment", "rk4_step_satellites"]
+           "stage_environment", "rk4_step_satellites"]
 
 
 def drop_stale_numba_cache(module_file: str, dependencies: list[str]) -> int:
@@ -190,9 +190,12 @@ def stage_environment(env, gravity_gradient, b, t, h, t_end, r0s, dist):
     times = (t, t + 0.5 * h, t + h)
     constant, amplitudes, frequencies, phases = env.constant, env.amplitudes, env.frequencies, env.phases
     first = 0
-    if t == t_end:
-        r0s[0, :] = r0s[2]
-        dist[:, 0, :] = dist[:, 2, :]
+    if t == t_end:  # element loops: a slice assignment compiles numba's generic setitem (seconds)
+        for j in range(3):
+            r0s[0, j] = r0s[2, j]
+        for i in range(dist.shape[0]):
+            for j in range(3):
+                dist[i, 0, j] = dist[i, 2, j]
         first = 1
     for s in range(first, 3):
         _reference_position(gravity_gradient, env.arg_latitude0, env.mean_motion, env.radius_m, env.plane,
@@ -234,61 +237,46 @@ def _stage_torque(y, ia, A, J, u, gravity_gradient, mu, r0s, dist, s, tau):
     tau[2] = u[2] + (g2 + dist[s, 2])
 
 
-@njit(cache=True, error_model="numpy", inline="always")
-def _stage_state(y, c, k, tmp):
-    """tmp = y + c k (an RK4 stage's state)."""
-    for j in range(y.shape[0]):
-        tmp[j] = y[j] + c * k[j]
-
-
 @njit(cache=True, error_model="numpy")
-def rk4_step_environment(y, h, ia, A, J, Jinv, u, gravity_gradient, mu, r0s, dist, k1, k2, k3, k4, tmp, tau):
-    """One classical RK4 step of one satellite in place, control torque ``u`` held, environment
-    torque at each stage; mirrors engine._run_rk4 with Plant.derivative and Plant.normalize.
+def rk4_step_satellites(Y, h, ia, A, inertia, inertia_inv, U, gravity_gradient, mu, r0s, dist, ks, tmp, tau):
+    """One classical RK4 step of every satellite of one run in place, control torques held,
+    environment torques at each stage; mirrors engine._run_rk4 with Plant.derivative and
+    Plant.normalize. The four stages are a loop, so that the stage torque (gravity gradient
+    inlined) is compiled in once rather than four times (compile time, issue 15).
 
     Parameters
     ----------
-    y : ndarray, shape (9 + A,)
-        State ``[r (3) m, v (3) m/s, attitude (A), ω (3) rad/s]``, inertial frame / body axes.
+    Y : ndarray, shape (N, 9 + A)
+        States ``[r (3) m, v (3) m/s, attitude (A), ω (3) rad/s]``, inertial frame / body axes.
     h : float
         Step, s.
     ia, A : int
         Offset (6) and size (4 quaternion, 3 MRP) of the attitude.
-    J, Jinv : ndarray, shape (3, 3)
-        Inertia and its inverse, body axes, kg·m² and 1/(kg·m²).
-    u : ndarray, shape (3,)
-        Held control torque, body axes, N·m.
+    inertia, inertia_inv : ndarray, shape (N, 3, 3)
+        J and J⁻¹, body axes, kg·m² and 1/(kg·m²).
+    U : ndarray, shape (N, 3)
+        Held control torques, body axes, N·m.
     gravity_gradient : bool
-        Whether the gravity-gradient torque acts; mu : float, m³/s².
+        Whether the gravity-gradient torque acts (a compile-time constant); mu : float, m³/s².
     r0s : ndarray, shape (3, 3)
         Reference position (inertial, m) at t, t + h/2, t + h (:func:`stage_environment`).
-    dist : ndarray, shape (3, 3)
-        This satellite's disturbance at those times (body axes, N·m).
-    k1, k2, k3, k4, tmp : ndarray, shape (9 + A,)
-        Scratch; tau (3,) scratch.
+    dist : ndarray, shape (N, 3, 3)
+        Each satellite's disturbance at those times (body axes, N·m).
+    ks : ndarray, shape (4, 9 + A)
+        Scratch: the stage derivatives k1…k4; tmp (9 + A,) and tau (3,) scratch.
     """
-    _stage_torque(y, ia, A, J, u, gravity_gradient, mu, r0s, dist, 0, tau)
-    _derivative(y, ia, A, J, Jinv, tau, k1)
-    _stage_state(y, 0.5 * h, k1, tmp)
-    _stage_torque(tmp, ia, A, J, u, gravity_gradient, mu, r0s, dist, 1, tau)
-    _derivative(tmp, ia, A, J, Jinv, tau, k2)
-    _stage_state(y, 0.5 * h, k2, tmp)
-    _stage_torque(tmp, ia, A, J, u, gravity_gradient, mu, r0s, dist, 1, tau)
-    _derivative(tmp, ia, A, J, Jinv, tau, k3)
-    _stage_state(y, h, k3, tmp)
-    _stage_torque(tmp, ia, A, J, u, gravity_gradient, mu, r0s, dist, 2, tau)
-    _derivative(tmp, ia, A, J, Jinv, tau, k4)
-    c = h / 6.0
-    for j in range(y.shape[0]):
-        y[j] = y[j] + c * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
-    normalize_attitude(y, ia, A)
-
-
-@njit(cache=True, error_model="numpy")
-def rk4_step_satellites(Y, h, ia, A, inertia, inertia_inv, U, gravity_gradient, mu, r0s, dist, k1, k2, k3, k4,
-                        tmp, tau):
-    """:func:`rk4_step_environment` for each satellite of one run: Y (N, 9 + A), inertia and
-    inertia_inv (N, 3, 3), U (N, 3) held torques, dist (N, 3, 3) (:func:`stage_environment`)."""
+    half = 0.5 * h
     for i in range(Y.shape[0]):
-        rk4_step_environment(Y[i], h, ia, A, inertia[i], inertia_inv[i], U[i], gravity_gradient, mu, r0s, dist[i],
-                             k1, k2, k3, k4, tmp, tau)
+        y, J, Jinv, u, d = Y[i], inertia[i], inertia_inv[i], U[i], dist[i]
+        for stage in range(4):  # at t, t + h/2, t + h/2, t + h: stage times s = 0, 1, 1, 2
+            x = y if stage == 0 else tmp
+            _stage_torque(x, ia, A, J, u, gravity_gradient, mu, r0s, d, (stage + 1) // 2, tau)
+            _derivative(x, ia, A, J, Jinv, tau, ks[stage])
+            if stage < 3:  # the next stage's state y + c k, c = h/2, h/2, h
+                c = h if stage == 2 else half
+                for j in range(y.shape[0]):
+                    tmp[j] = y[j] + c * ks[stage, j]
+        c = h / 6.0
+        for j in range(y.shape[0]):
+            y[j] = y[j] + c * (ks[0, j] + 2.0 * ks[1, j] + 2.0 * ks[2, j] + ks[3, j])
+        normalize_attitude(y, ia, A)
