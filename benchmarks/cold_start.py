@@ -30,6 +30,8 @@ KERNELS = {
     "rigid_bodies": (["sim/kernels.py"], "attitude-feedback", ["duration_s=2"]),
     "attitude_sync": (["control/sync_kernel.py", "sim/environment_kernels.py"], "attitude-sync", ["duration_s=2"]),
     "plant": (["sim/plant_kernel.py"], "spheres-reconfig", ["duration_s=2"]),
+    "vs_continuous": (["sim/vs_kernel.py", "control/tracking_kernel.py"], "vs-deep-space", ["duration_s=20"]),
+    "swarm laws": (["control/close_pairs.py", "control/tracking_kernel.py"], "swarm-reconfig", ["duration_s=5"]),
 }
 
 _CHILD = r"""
@@ -68,7 +70,8 @@ def first_and_again(name: str, overrides: list[str], preload: bool = False) -> d
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--only", nargs="+", choices=list(KERNELS), default=list(KERNELS))
+    parser.add_argument("--only", nargs="+", choices=list(KERNELS), default=list(KERNELS),
+                        help="kernels to time (quote 'swarm laws': the grid pair search and the compiled tracking law)")
     parser.add_argument("--preload", action="store_true",
                         help="import the result modules (xarray, pandas, dask) before timing, so that the numbers "
                              "are the kernel's compile/load alone, not the first run's other imports")

@@ -14,6 +14,8 @@ import math
 import numpy as np
 from numba import njit
 
+from ..sim import plant_kernel
+from ..sim.environment_kernels import drop_stale_numba_cache
 from ..sim.plant_kernel import _rotate
 
 #: From this many satellites on, the flight-software stages (VSTracking, the virtual structure's
@@ -21,6 +23,8 @@ from ..sim.plant_kernel import _rotate
 #: round-off, without numpy's per-call cost on (N, 3) arrays. Smaller formations (the papers')
 #: keep the numpy laws they were validated with.
 SWARM_MIN_N = 64
+
+drop_stale_numba_cache(__file__, [plant_kernel.__file__])  # numba checks only this file's own source
 
 @njit(cache=True)
 def quat_matrix(x, y, z, w, R):

@@ -29,9 +29,13 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from . import kernels
+from .environment_kernels import drop_stale_numba_cache
 from .kernels import attitude_kinematics, normalize_attitude
 
 __all__ = ["KERNEL", "PlantStepper", "advance_pieces"]
+
+drop_stale_numba_cache(__file__, [kernels.__file__])  # numba checks only this file's own source
 
 KERNEL = "plant"
 

@@ -34,6 +34,9 @@ import time
 import numpy as np
 from numba import njit
 
+from . import kernels, plant_kernel
+from ..control import tracking_kernel
+from .environment_kernels import drop_stale_numba_cache
 from .plant_kernel import _derivative as _plant_derivative
 from .kernels import normalize_attitude
 from ..control.tracking_kernel import (cross3, error_quaternion, mtv, mv, quat_matrix, quat_product,
@@ -43,6 +46,9 @@ from ..control.tracking_kernel import (cross3, error_quaternion, mtv, mv, quat_m
 __all__ = ["KERNEL", "VSPipeline", "evaluate_pipeline"]
 
 KERNEL = "vs_continuous"
+
+# numba checks only this file's own source: drop the cache when a module compiled in is newer
+drop_stale_numba_cache(__file__, [kernels.__file__, plant_kernel.__file__, tracking_kernel.__file__])
 
 # indices of the 19-number VS state (satform.control.virtual_structure.VS_SLICES)
 _S, _V, _Q, _W, _XI, _XID = 0, 3, 6, 10, 13, 16
