@@ -42,15 +42,17 @@ def _grid_pairs(x, r, origin, n_cells, first, second):
     """Pairs (i, j), i < j, with |x_i − x_j| ≤ r into ``first``, ``second`` (int64, in the
     order found); returns how many there are (more than the arrays hold: call again, larger).
 
-    The cells are visited in the order of their flat index; for each, the points of the cells
-    ahead of it — the rest of its own z-row (itself and z + 1), and the z-rows y + 1 (x same)
-    and y − 1 … y + 1 (x + 1), each row's three cells z − 1 … z + 1 contiguous in that order —
-    are found by one binary search per row."""
+    The points are sorted by cell; a hash table maps each occupied cell to its run of points.
+    Each cell is compared with itself and the 13 neighbouring cells ahead of it in flat-index
+    order (each neighbouring pair of cells once)."""
     key = _cells(x, r, origin, n_cells)
     order = np.argsort(key)
     sk = key[order]
     n = x.shape[0]
+    table_key, table_start, table_stop = _cell_table(sk)
+    mask = table_key.shape[0] - 1
     ny, nz = n_cells[1], n_cells[2]
+    r2 = r * r
     count = 0
     start = 0
     while start < n:  # one cell: points order[start:stop]
@@ -61,31 +63,66 @@ def _grid_pairs(x, r, origin, n_cells, first, second):
         cz = k % nz
         cy = (k // nz) % ny
         cx = k // (nz * ny)
-        z_hi = min(cz + 1, nz - 1)
-        hi = _first_above(sk, (cx * ny + cy) * nz + z_hi)
-        count = _compare(x, order, start, stop, start, hi, r * r, True, first, second, count)  # own cell, z + 1
-        for ax, ay in ((cx, cy + 1), (cx + 1, cy - 1), (cx + 1, cy), (cx + 1, cy + 1)):
-            if ay < 0 or ay >= ny or ax >= n_cells[0]:
-                continue
-            row = (ax * ny + ay) * nz
-            lo = _first_above(sk, row + max(cz - 1, 0) - 1)
-            hi = _first_above(sk, row + z_hi)
-            count = _compare(x, order, start, stop, lo, hi, r * r, False, first, second, count)
+        count = _compare(x, order, start, stop, start, stop, r2, True, first, second, count)
+        for dx in range(0, 2):
+            for dy in range(-1, 2):
+                for dz in range(-1, 2):
+                    if dx == 0 and (dy < 0 or (dy == 0 and dz <= 0)):
+                        continue  # itself (done), or one of the 13 cells behind (paired from there)
+                    ax, ay, az = cx + dx, cy + dy, cz + dz
+                    if ay < 0 or az < 0 or ax >= n_cells[0] or ay >= ny or az >= nz:
+                        continue
+                    slot = _lookup(table_key, mask, (ax * ny + ay) * nz + az)
+                    if slot >= 0:
+                        count = _compare(x, order, start, stop, table_start[slot], table_stop[slot], r2, False,
+                                         first, second, count)
         start = stop
     return count
 
 
 @njit(cache=True)
-def _first_above(sorted_keys, value):
-    """The first index whose key exceeds ``value`` (binary search)."""
-    lo, hi = 0, sorted_keys.shape[0]
-    while lo < hi:
-        mid = (lo + hi) >> 1
-        if sorted_keys[mid] <= value:
-            lo = mid + 1
-        else:
-            hi = mid
-    return lo
+def _slot_of(k, mask):
+    """The first hash-table slot of cell key k (Fibonacci hashing)."""
+    return int((np.uint64(k) * np.uint64(11400714819323198485)) >> np.uint64(32)) & mask
+
+
+@njit(cache=True)
+def _cell_table(sorted_keys):
+    """An open-addressing hash table of the occupied cells: key (−1: empty), and the run
+    [start, stop) of each in the sorted points; a power-of-two size ≥ twice the cells."""
+    n = sorted_keys.shape[0]
+    cells = 0
+    for p in range(n):
+        if p == 0 or sorted_keys[p] != sorted_keys[p - 1]:
+            cells += 1
+    size = 16
+    while size < 2 * cells:
+        size *= 2
+    table_key = np.full(size, -1, dtype=np.int64)
+    table_start, table_stop = np.empty(size, dtype=np.int64), np.empty(size, dtype=np.int64)
+    mask = size - 1
+    p = 0
+    while p < n:
+        q = p
+        while q < n and sorted_keys[q] == sorted_keys[p]:
+            q += 1
+        slot = _slot_of(sorted_keys[p], mask)
+        while table_key[slot] != -1:
+            slot = (slot + 1) & mask
+        table_key[slot], table_start[slot], table_stop[slot] = sorted_keys[p], p, q
+        p = q
+    return table_key, table_start, table_stop
+
+
+@njit(cache=True)
+def _lookup(table_key, mask, k):
+    """The slot of cell k in the table, or −1 where the cell is empty."""
+    slot = _slot_of(k, mask)
+    while table_key[slot] != -1:
+        if table_key[slot] == k:
+            return slot
+        slot = (slot + 1) & mask
+    return -1
 
 
 @njit(cache=True)
@@ -107,14 +144,37 @@ def _compare(x, order, a0, a1, c0, c1, r2, same_cell, first, second, count):
     return count
 
 
+@njit(cache=True)
+def _extent(x):
+    """The smallest and largest coordinate on each axis of x (N, 3), and whether all are finite."""
+    lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
+    finite = True
+    for p in range(x.shape[0]):
+        for j in range(3):
+            v = x[p, j]
+            finite = finite and math.isfinite(v)
+            lo[j] = min(lo[j], v)
+            hi[j] = max(hi[j], v)
+    return lo, hi, finite
+
+
 def _grid(x: np.ndarray, r: float):
     """(origin (3,), cells per axis (3,)) of the grid of edge r over x, or None where the flat
     cell index could overflow (points spread over more than 2²⁰ cells on an axis)."""
-    lo, hi = x.min(axis=0), x.max(axis=0)
+    lo, hi, finite = _extent(x)
+    if not finite:
+        return None
     n_cells = np.floor((hi - lo) / r).astype(np.int64) + 1
-    if np.any(n_cells > _MAX_CELLS) or not np.all(np.isfinite(lo)):
+    if np.any(n_cells > _MAX_CELLS):
         return None
     return lo, n_cells
+
+
+@njit(cache=True)
+def _lexicographic(first, second, n):
+    """The pairs sorted by first index, then second."""
+    order = np.argsort(first * n + second)
+    return first[order], second[order]
 
 
 def close_pairs(x: np.ndarray, r: float) -> tuple[np.ndarray, np.ndarray]:
@@ -131,9 +191,7 @@ def close_pairs(x: np.ndarray, r: float) -> tuple[np.ndarray, np.ndarray]:
         if count <= size:
             break
         size = count
-    first, second = first[:count], second[:count]
-    lex = np.lexsort((second, first))
-    return first[lex], second[lex]
+    return _lexicographic(first[:count], second[:count], len(x))
 
 
 def _tree_pairs(x: np.ndarray, r: float) -> tuple[np.ndarray, np.ndarray]:

@@ -55,17 +55,28 @@ def _gravity(v0, v1, v2, mu, out):
 
 
 @njit(cache=True)
-def _specific(p, origin, has_origin, kinds, mus, acc, g, g0):
+def origin_gravities(origin, has_origin, kinds, mus):
+    """Two-body gravity at the frame's origin for each force model (F, 3), m/s² (zeros where
+    there is no origin, or for a CW model): computed once per call of a kernel, not per step."""
+    g0s = np.zeros((kinds.shape[0], 3))
+    for f in range(kinds.shape[0]):
+        if kinds[f] == FORCE_TWO_BODY and has_origin:
+            _gravity(origin[0], origin[1], origin[2], mus[f], g0s[f])
+    return g0s
+
+
+@njit(cache=True)
+def _specific(p, origin, has_origin, kinds, mus, g0s, acc, g):
     """Sum of the force models at positions p (3,) (m/s², frame axes) into acc; False when
-    there are none. Mirrors Plant.specific_acceleration with TwoBodyGravity and LinearizedGravity."""
+    there are none; g0s (F, 3) from :func:`origin_gravities`. Mirrors Plant.specific_acceleration
+    with TwoBodyGravity and LinearizedGravity."""
     any_force = False
     for f in range(kinds.shape[0]):
         mu = mus[f]
         if kinds[f] == FORCE_TWO_BODY:
             _gravity(p[0] + origin[0], p[1] + origin[1], p[2] + origin[2], mu, g)
             if has_origin:
-                _gravity(origin[0], origin[1], origin[2], mu, g0)
-                a0, a1, a2 = g[0] - g0[0], g[1] - g0[1], g[2] - g0[2]
+                a0, a1, a2 = g[0] - g0s[f, 0], g[1] - g0s[f, 1], g[2] - g0s[f, 2]
             else:
                 a0, a1, a2 = g[0], g[1], g[2]
         else:  # FORCE_CW about the origin
@@ -96,17 +107,16 @@ def _rotate(q0, q1, q2, qw, v0, v1, v2, out):
 
 
 @njit(cache=True)
-def _derivative(y, A, mass, J, Jinv, rotating, w_frame, origin, has_origin, kinds, mus,
+def _derivative(y, A, mass, J, Jinv, rotating, w_frame, origin, has_origin, kinds, mus, g0s,
                 force, force_is_body, tau, dy, scratch):
     """dy/dt of one satellite's state y = [r (3), v (3), attitude (A), ω (3)] with a held force
     (frame axes, or body axes when ``force_is_body``) and body torque; mirrors Plant.derivative
     in an inertial frame or a constant-rate one (a circular orbit's LVLH)."""
-    p, acc, g, g0, q, fr, wr = scratch[0:3], scratch[3:6], scratch[6:9], scratch[9:12], scratch[12:16], \
-        scratch[16:19], scratch[19:22]
+    p, acc, g, q, fr, wr = scratch[0:3], scratch[3:6], scratch[6:9], scratch[12:16], scratch[16:19], scratch[19:22]
     ia, iw = 6, 6 + A
     p[0], p[1], p[2] = y[0], y[1], y[2]
     v0, v1, v2 = y[3], y[4], y[5]
-    has_specific = _specific(p, origin, has_origin, kinds, mus, acc, g, g0)
+    has_specific = _specific(p, origin, has_origin, kinds, mus, g0s, acc, g)
     if A == 4:
         q[0], q[1], q[2], q[3] = y[ia], y[ia + 1], y[ia + 2], y[ia + 3]
     else:  # quat_from_mrp
@@ -164,6 +174,7 @@ def advance_pieces(x, N, A, mass, J, Jinv, rotating, w_frame, origin, has_origin
     tmp = np.empty(m)
     k1, k2, k3, k4 = np.empty(m), np.empty(m), np.empty(m), np.empty(m)
     scratch = np.empty(22)
+    g0s = origin_gravities(origin, has_origin, kinds, mus)
     for b in range(x.shape[0]):
         for i in range(N):
             blocks = (3 * i, 3 * N + 3 * i, 6 * N + A * i, (6 + A) * N + 3 * i)
@@ -178,19 +189,19 @@ def advance_pieces(x, N, A, mass, J, Jinv, rotating, w_frame, origin, has_origin
                 o = piece_out[p]
                 f, body, tau = forces[o, b, i], force_is_body[o], torques[o, b, i]
                 _derivative(y, A, mass[i], J[i], Jinv[i], rotating, w_frame, origin, has_origin, kinds, mus,
-                            f, body, tau, k1, scratch)
+                            g0s, f, body, tau, k1, scratch)
                 for j in range(m):
                     tmp[j] = y[j] + 0.5 * h * k1[j]
                 _derivative(tmp, A, mass[i], J[i], Jinv[i], rotating, w_frame, origin, has_origin, kinds, mus,
-                            f, body, tau, k2, scratch)
+                            g0s, f, body, tau, k2, scratch)
                 for j in range(m):
                     tmp[j] = y[j] + 0.5 * h * k2[j]
                 _derivative(tmp, A, mass[i], J[i], Jinv[i], rotating, w_frame, origin, has_origin, kinds, mus,
-                            f, body, tau, k3, scratch)
+                            g0s, f, body, tau, k3, scratch)
                 for j in range(m):
                     tmp[j] = y[j] + h * k3[j]
                 _derivative(tmp, A, mass[i], J[i], Jinv[i], rotating, w_frame, origin, has_origin, kinds, mus,
-                            f, body, tau, k4, scratch)
+                            g0s, f, body, tau, k4, scratch)
                 c = h / 6.0
                 for j in range(m):
                     y[j] = y[j] + c * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])

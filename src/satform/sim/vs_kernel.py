@@ -38,6 +38,7 @@ from . import kernels, plant_kernel
 from ..control import tracking_kernel
 from .environment_kernels import drop_stale_numba_cache
 from .plant_kernel import _derivative as _plant_derivative
+from .plant_kernel import origin_gravities
 from .kernels import normalize_attitude
 from ..control.tracking_kernel import (cross3, error_quaternion, mtv, mv, quat_matrix, quat_product,
                                       formation_errors, per_satellite_matrix, relative_rate, rotate_conj,
@@ -249,6 +250,7 @@ def evaluate_pipeline(X, N, vs_at, offset, offset_velocity, attitude_offset, rat
     y, dy, scratch, zero = np.empty(13), np.empty(13), np.empty(22), np.zeros(3)
     fi, taui, w_d, w_dot_d, frame_D = np.empty(3), np.empty(3), np.empty(3), np.empty(3), np.empty(3)
     E_one = np.empty(1)
+    g0s = origin_gravities(origin, has_origin, kinds, mus)
     for b in range(X.shape[0]):
         x = X[b]
         for i in range(N):  # FormationModel.normalize: unit quaternions, the plant's and the VS's
@@ -277,7 +279,7 @@ def evaluate_pipeline(X, N, vs_at, offset, offset_velocity, attitude_offset, rat
                            fi)
             if cancel:  # the design model's natural acceleration (no force, no torque) fed back
                 _plant_derivative(y, 4, mass_d[i], J_d[i], J_d[i], rotating, w_frame, origin, has_origin, kinds,
-                                  mus, zero, False, zero, dy, scratch)
+                                  mus, g0s, zero, False, zero, dy, scratch)
                 for j in range(3):
                     fi[j] = fi[j] - mass_d[i] * dy[3 + j]
             # the torque of seed A eq. 13, on rates relative to the frame, or on inertial rates with
@@ -297,7 +299,7 @@ def evaluate_pipeline(X, N, vs_at, offset, offset_velocity, attitude_offset, rat
             tracking_torque(J_d[i], w_dot_d, w_rel, w_d, q, att_d[i], k_q[i], K_omega[i], qe, R_e, w_dB, wd_B,
                              h, t1, t2, taui)
             _plant_derivative(y, 4, mass[i], J[i], Jinv[i], rotating, w_frame, origin, has_origin, kinds, mus,
-                              fi, False, taui, dy, scratch)
+                              g0s, fi, False, taui, dy, scratch)
             for j in range(3):
                 dX[b, 3 * i + j] = dy[j]
                 dX[b, 3 * N + 3 * i + j] = dy[3 + j]
