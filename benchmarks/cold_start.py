@@ -31,7 +31,7 @@ KERNELS = {
     "attitude_sync": (["control/sync_kernel.py", "sim/environment_kernels.py"], "attitude-sync", ["duration_s=2"]),
     "plant": (["sim/plant_kernel.py"], "spheres-reconfig", ["duration_s=2"]),
     "vs_continuous": (["sim/vs_kernel.py", "control/tracking_kernel.py"], "vs-deep-space", ["duration_s=20"]),
-    "swarm laws": (["control/close_pairs.py", "control/tracking_kernel.py"], "swarm-reconfig", ["duration_s=5"]),
+    "swarm laws": (["control/close_pairs.py", "control/tracking_kernel.py"], "swarm-reconfig", ["duration_s=10"]),
 }
 
 _CHILD = r"""
