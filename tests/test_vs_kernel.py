@@ -152,7 +152,7 @@ def test_refusals_name_the_reason():
     clipped = {**base, "shapers": [{"type": "saturation", "force_N": 5.0}]}
     assert "vs_continuous" in _refusal(clipped)
     elliptic = {**base, "orbit": {"semi_major_axis_m": 7.5e6, "eccentricity": 0.05}}
-    assert "rate that varies" in _refusal(elliptic)
+    assert "elliptic" in _refusal(elliptic)
     off = {**base, "integrator": {**base["integrator"], "compiled": False}}
     assert "turned off" in _refusal(off)
 
@@ -167,3 +167,12 @@ def test_a_subclass_of_the_tracking_law_runs_on_numpy():
     model = _model(CONFIGS["lvlh-two-body"])
     model.fsw.controller.__class__ = Tweaked
     assert "no vs_continuous form" in VSPipeline.refuses(model)
+
+
+@pytest.mark.parametrize("method", ["bdf", "radau"])
+def test_every_stiff_method_runs_on_the_kernel(method):
+    """Each of the schema's stiff methods reaches scipy by its own spelling and takes the kernel."""
+    scenario = satform.load_scenario("vs-deep-space", [f"integrator.method='{method}'", "duration_s=30.0"])
+    result = satform.simulate(scenario)
+    assert result.summary["integrator"]["name"] == method
+    assert result.summary["integrator"]["kernel"] == "numba-pipeline"

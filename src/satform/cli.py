@@ -230,10 +230,10 @@ def _simulate(scenario, b):
             progress.stop()
             console.print("interrupted: nothing was written", highlight=False)
             raise typer.Exit(130)
-        except Exception as err:  # noqa: BLE001  (a component's code failed: show where, exit 1)
+        except Exception as err:  # noqa: BLE001  (a component's or satform's code failed: show where, exit 1)
             console.print(traceback.format_exc(), markup=False, highlight=False)
-            console.print(f"[bold red]simulation failed:[/] {escape(f'{type(err).__name__}: {err}')} (in a "
-                          "component's code; the traceback above says where)", highlight=False)
+            console.print(f"[bold red]simulation failed:[/] {escape(f'{type(err).__name__}: {err}')} (the "
+                          "traceback above says where: a component's code or satform's)", highlight=False)
             raise typer.Exit(1)
 
 

@@ -393,8 +393,11 @@ def _choose_method(method: str, n: int, p: CollisionAvoidance) -> str:
     if method in ("kdtree", "grid") and p.activation_radius_m is None:
         raise ValueError(f"method={method!r} needs CollisionAvoidance.activation_radius_m to be set")
     if method == "auto":
-        sparse = p.activation_radius_m is not None and n > DENSE_MAX_N
-        return "grid" if sparse else "dense"
+        if p.activation_radius_m is None or n <= DENSE_MAX_N:
+            return "dense"
+        from .close_pairs import _grid_pairs as grid_kernel
+        from .swarm_laws import use_compiled
+        return "grid" if use_compiled(n, "grid pair search", grid_kernel) else "kdtree"
     return method
 
 
@@ -440,7 +443,8 @@ def collision_forces(
         Pair search. "dense": all pairs in vectorized blocks; "grid": the pairs within
         ``activation_radius_m`` (required) from a grid of cells of that edge
         (:mod:`satform.control.close_pairs`, O(N)); "kdtree": the same pairs from scipy's
-        cKDTree; "auto": the grid when a radius is set and N > ``DENSE_MAX_N``, else dense.
+        cKDTree; "auto": the grid when a radius is set and N > ``DENSE_MAX_N`` (the k-d tree
+        where the compiled path is off, :mod:`satform.control.swarm_laws`), else dense.
         All give the same forces (the grid and the tree to the bit, dense to round-off).
     degraded : array_like (..., N) of bool, optional
         Satellites that cannot be relied on to manoeuvre (a declared actuator failure): a

@@ -1,7 +1,8 @@
 """Seed A's satellite tracking laws compiled (numba), per satellite, with the quaternion algebra
 they need: the twins of :mod:`satform.control.tracking` (eqs. 13–14) that the compiled pipelines
 use — the continuous one (:mod:`satform.sim.vs_kernel`) and the sampled controller
-(:class:`satform.fsw.controllers.vs_tracking.VSTracking`) for large swarms.
+(:class:`satform.fsw.controllers.vs_tracking.VSTracking`) for large swarms
+(:mod:`satform.control.swarm_laws`).
 
 Each mirrors its numpy twin operation for operation (``tests/test_tracking_kernel.py``); vectors
 are (3,) arrays written into ``out``, quaternions scalar-last (DESIGN A.2).
@@ -17,12 +18,6 @@ from numba import njit
 from ..sim import plant_kernel
 from ..sim.environment_kernels import drop_stale_numba_cache
 from ..sim.plant_kernel import _rotate
-
-#: From this many satellites on, the flight-software stages (VSTracking, the virtual structure's
-#: formation error) use these compiled laws instead of their numpy twins: the same numbers to
-#: round-off, without numpy's per-call cost on (N, 3) arrays. Smaller formations (the papers')
-#: keep the numpy laws they were validated with.
-SWARM_MIN_N = 64
 
 drop_stale_numba_cache(__file__, [plant_kernel.__file__])  # numba checks only this file's own source
 

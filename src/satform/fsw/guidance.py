@@ -32,7 +32,8 @@ from ..attitude import (
 from ..components.registry import Component, FigureSpec, Var, register
 from ..components.spec import Gain, Quat, ScenarioWarning, Strict, Vec3, as_matrix, check_gain, unit_quaternion
 from ..control.tracking import error_quaternion
-from ..control.tracking_kernel import SWARM_MIN_N, formation_errors, rows
+from ..control import swarm_laws
+from ..control.tracking_kernel import formation_errors, rows
 from ..control.virtual_structure import (
     VS_STATE_SIZE,
     FormationGeometry,
@@ -247,9 +248,9 @@ class VirtualStructureGuidance(Guidance):
 
     def _formation_error(self, t: float, nav, q: np.ndarray, desired) -> np.ndarray:
         """E (seed A eqs. 15–17) of the navigation state against the desired states, (…); the
-        compiled law for a large swarm (:data:`satform.control.tracking_kernel.SWARM_MIN_N`)."""
+        compiled law for a large swarm (:mod:`satform.control.swarm_laws`)."""
         shape = nav.position.shape
-        if shape[-2] < SWARM_MIN_N:
+        if not swarm_laws.use_compiled(shape[-2], "formation error", formation_errors):
             return formation_error(nav.position, nav.velocity, q, self.design.relative_rate(nav, q, t),
                                    desired._replace(angular_velocity=desired_rate_in_body(q, desired)))
         w_frame = self.design.frame_rate_at(t)

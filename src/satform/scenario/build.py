@@ -472,8 +472,12 @@ def make_integrator(scenario: Scenario) -> RK4 | Stiff:
     spec = scenario.integrator
     if spec.method == "rk4":
         return RK4(step_s=spec.step_s, compiled=spec.compiled)
-    return Stiff(method=spec.method.upper() if spec.method != "lsoda" else "LSODA", rtol=spec.rtol,
-                 atol=spec.atol, max_step_s=spec.max_step_s or float("inf"), compiled=spec.compiled)
+    return Stiff(method=_SCIPY_METHOD[spec.method], rtol=spec.rtol, atol=spec.atol,
+                 max_step_s=spec.max_step_s or float("inf"), compiled=spec.compiled)
+
+
+#: scipy.integrate.solve_ivp's spelling of each stiff method of the scenario schema
+_SCIPY_METHOD = {"lsoda": "LSODA", "bdf": "BDF", "radau": "Radau"}
 
 
 def _attitude_parameters(scenario: Scenario) -> str:

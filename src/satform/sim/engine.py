@@ -299,6 +299,17 @@ def run_model(model, duration_s: float, *, integrator: RK4 | Stiff, record_inter
     """
     if not (duration_s > 0 and math.isfinite(duration_s)):
         raise ValueError(f"duration_s must be a positive finite number, got {duration_s}")
+    from ..control import swarm_laws
+
+    with swarm_laws.enabled(compiled and integrator.compiled):
+        trajectory = _run(model, duration_s, integrator, record_interval_s, progress, compiled)
+    laws = swarm_laws.used()
+    if laws:
+        trajectory.stats["compiled_path"] += f"; compiled swarm laws (N ≥ {swarm_laws.SWARM_MIN_N}): {', '.join(laws)}"
+    return trajectory
+
+
+def _run(model, duration_s: float, integrator, record_interval_s: float, progress, compiled: bool) -> Trajectory:
     start = _time.perf_counter()
     out = None
     if isinstance(integrator, RK4) and compiled and integrator.compiled:

@@ -407,12 +407,12 @@ class _HeldOutputs:
         return self.indices(np.array([t]))[0]
 
 
-def _frame_refusal(frame) -> str:
+def _frame_refusal(frame, form: str = KERNEL) -> str:
     from ..frames import LVLHFrame
 
     if isinstance(frame, LVLHFrame):
-        return "has no plant form: its reference orbit is elliptic or propagated (its rate varies)"
-    return "has no plant form: non-rotating axes that move with the reference orbit (the plant kernel has " \
+        return f"has no {form} form: its reference orbit is elliptic or propagated (its rate varies)"
+    return f"has no {form} form: non-rotating axes that move with the reference orbit (the plant kernel has " \
         "inertial axes fixed in deep space or at the Earth's centre, and a circular orbit's LVLH)"
 
 

@@ -386,7 +386,7 @@ class VSPipeline:
         """Why the kernel cannot run ``model`` (None when it can)."""
         from ..components.registry import compiled_forms
         from ..dynamics.plant import Plant
-        from .plant_kernel import frame_plant_forms
+        from .plant_kernel import _frame_refusal, frame_plant_forms
 
         plant, fsw = getattr(model, "plant", None), getattr(model, "fsw", None)
         if plant is None or fsw is None:
@@ -400,7 +400,7 @@ class VSPipeline:
         if plant.attitude_parameters != "quaternion":
             return "MRP attitude (the stiff solver needs quaternions)"
         if "plant" not in frame_plant_forms(plant.frame):
-            return f"reference frame {plant.frame.name!r} has a rate that varies or axes that move with the orbit"
+            return f"reference frame {plant.frame.name!r} {_frame_refusal(plant.frame, KERNEL)}"
         for c in (*plant.forces, *fsw.components):
             if KERNEL not in compiled_forms(c):
                 return f"{c.describe() if hasattr(c, 'describe') else type(c).__name__} has no vs_continuous form"

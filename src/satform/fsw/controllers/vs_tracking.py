@@ -19,7 +19,8 @@ from ...attitude import cross, quat_conjugate, quat_rotate
 from ...components.registry import register
 from ...components.spec import Gain, Strict, as_matrix, check_gain
 from ...control.tracking import tracking_force, tracking_torque
-from ...control.tracking_kernel import SWARM_MIN_N, per_satellite_matrix, rows, tracking_commands
+from ...control import swarm_laws
+from ...control.tracking_kernel import per_satellite_matrix, rows, tracking_commands
 from ..signals import Command, attitude_quaternion
 from .base import Controller
 
@@ -90,7 +91,7 @@ class VSTracking(Controller):
     def command(self, t, nav, reference, memory, link, signals):
         desired, acc = reference.desired, reference.accelerations
         q = attitude_quaternion(nav.attitude)
-        if nav.position.shape[-2] >= SWARM_MIN_N:
+        if swarm_laws.use_compiled(nav.position.shape[-2], "tracking law", tracking_commands):
             force, torque = self._swarm_command(t, nav, q, desired, acc)
             return Command(force, torque, q), memory
         force = tracking_force(self.design.mass_kg, acc.acceleration, nav.position, nav.velocity,
