@@ -350,7 +350,8 @@ def _grid_pairs(s: np.ndarray, radius: float):
         i, j = close_pairs(s[b], radius)
         firsts.append(i + b * n)
         seconds.append(j + b * n)
-        nearest.append(_nearest_of_pairs(s[b], np.stack([i, j], axis=-1)) if len(i) else nearest_pair(s[b], radius))
+        nearest.append(_nearest_of_pairs(s[b], np.stack([i, j], axis=-1)) if len(i)
+                       else nearest_pair(s[b], 2.0 * radius))  # none within the radius: search from twice it
     return np.concatenate(firsts), np.concatenate(seconds), nearest
 
 
