@@ -73,6 +73,22 @@ def _nonsmooth(k, error_sq, rate, out):
 
 # --------------------------------------------------------------------------- the VS (seed A)
 @njit(cache=True)
+def _spring_law(vs, goal, at, rate_at, K, gamma, k, out):
+    """−K e − Γ ė − k ‖e‖² ė/‖ė‖² into out (3,), e and ė the errors of the VS state's 3-vectors
+    at ``at`` and ``rate_at`` from the goal (seed A eq. 12: translation with K_r, Γ_v, k_p;
+    expansion with K_ξ, Γ_ξ, k_e)."""
+    e, ed, t1, t2, ns = np.empty(3), np.empty(3), np.empty(3), np.empty(3), np.empty(3)
+    for j in range(3):
+        e[j] = vs[at + j] - goal[at + j]
+        ed[j] = vs[rate_at + j] - goal[rate_at + j]
+    mv(K, e, t1)
+    mv(gamma, ed, t2)
+    _nonsmooth(k, e[0] * e[0] + e[1] * e[1] + e[2] * e[2], ed, ns)
+    for j in range(3):
+        out[j] = -t1[j] - t2[j] - ns[j]
+
+
+@njit(cache=True)
 def _vs_derivative(vs, E, gains, k_q, k_p, k_a, k_e, m_F, J_F, J_F_inv, goal, out, gamma):
     """The VS state's derivative (19,) into out and Γ_v, Γ_ω, Γ_ξ (3, 3, 3) into gamma (seed A
     eqs. 8, 12, formation feedback Γ = K + K_F E²); mirrors virtual_structure.vs_derivative."""
@@ -82,15 +98,10 @@ def _vs_derivative(vs, E, gains, k_q, k_p, k_a, k_e, m_F, J_F, J_F_inv, goal, ou
             gamma[0, r, c] = gains[K_V, r, c] + gains[K_FV, r, c] * E2
             gamma[1, r, c] = gains[K_OMEGA, r, c] + gains[K_FOMEGA, r, c] * E2
             gamma[2, r, c] = gains[K_XIDOT, r, c] + gains[K_FXI, r, c] * E2
-    e_s, e_v, t1, t2, ns = np.empty(3), np.empty(3), np.empty(3), np.empty(3), np.empty(3)
+    t1, t2, ns, acc = np.empty(3), np.empty(3), np.empty(3), np.empty(3)
+    _spring_law(vs, goal, _S, _V, gains[K_R], gamma[0], k_p, acc)  # seed A eq. 12, translation
     for j in range(3):
-        e_s[j] = vs[_S + j] - goal[_S + j]
-        e_v[j] = vs[_V + j] - goal[_V + j]
-    mv(gains[K_R], e_s, t1)
-    mv(gamma[0], e_v, t2)
-    _nonsmooth(k_p, e_s[0] * e_s[0] + e_s[1] * e_s[1] + e_s[2] * e_s[2], e_v, ns)
-    for j in range(3):  # seed A eq. 12, translation
-        out[_V + j] = (-t1[j] - t2[j] - ns[j]) / m_F
+        out[_V + j] = acc[j] / m_F
         out[_S + j] = vs[_V + j]
     # rotation: q_eF = q_F* ⊗ q_F^d (shortest), ‖q_F − q_F^d‖² with q_F^d's sign aligned
     q = vs[_Q:_Q + 4]
@@ -116,15 +127,9 @@ def _vs_derivative(vs, E, gains, k_q, k_p, k_a, k_e, m_F, J_F, J_F_inv, goal, ou
     for j in range(3):
         out[_W + j] = t1[j]
     # expansion (‖ξ̇‖² denominator, the adopted reading)
-    e_xi, e_xid = np.empty(3), np.empty(3)
+    _spring_law(vs, goal, _XI, _XID, gains[K_XI], gamma[2], k_e, acc)
     for j in range(3):
-        e_xi[j] = vs[_XI + j] - goal[_XI + j]
-        e_xid[j] = vs[_XID + j] - goal[_XID + j]
-    mv(gains[K_XI], e_xi, t1)
-    mv(gamma[2], e_xid, t2)
-    _nonsmooth(k_e, e_xi[0] * e_xi[0] + e_xi[1] * e_xi[1] + e_xi[2] * e_xi[2], e_xid, ns)
-    for j in range(3):
-        out[_XID + j] = -t1[j] - t2[j] - ns[j]
+        out[_XID + j] = acc[j]
         out[_XI + j] = vs[_XID + j]
     # q̇_F = ½ q_F ⊗ [ω_F, 0] (seed A eq. 8), quat_kinematics
     c0, c1, c2 = q[1] * w[2] - q[2] * w[1], q[2] * w[0] - q[0] * w[2], q[0] * w[1] - q[1] * w[0]
