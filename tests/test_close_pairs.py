@@ -59,3 +59,13 @@ def test_nearest_pair_is_the_brute_force_nearest(n, box, r):
 def test_nearest_pair_breaks_ties_lexicographically():
     x = np.array([[0.0, 0.0, 0.0], [5.0, 0.0, 0.0], [10.0, 0.0, 0.0], [2.0, 0.0, 0.0], [12.0, 0.0, 0.0]])
     assert nearest_pair(x, 0.1)[1:] == (0, 3)  # (0, 3) and (2, 4) are both 2 m apart
+
+
+def test_pairwise_min_distance_on_the_grid_is_the_dense_one():
+    from satform.control.collision import pairwise_min_distance
+
+    s = np.random.default_rng(11).uniform(-20.0, 20.0, (6, 150, 3))
+    s[3, 7] = s[3, 90] + 1e-4  # one very close pair
+    grid, dense = pairwise_min_distance(s, method="grid"), pairwise_min_distance(s, method="dense")
+    np.testing.assert_allclose(grid[0], dense[0], rtol=1e-14)
+    np.testing.assert_array_equal(grid[1], dense[1])

@@ -38,7 +38,7 @@ def _cells(x, r, origin, n_cells):
 
 
 @njit(cache=True)
-def _grid_pairs(x, r, origin, n_cells, first, second):
+def _find_pairs(x, r, origin, n_cells, first, second):
     """Pairs (i, j), i < j, with |x_i − x_j| ≤ r into ``first``, ``second`` (int64, in the
     order found); returns how many there are (more than the arrays hold: call again, larger).
 
@@ -187,7 +187,7 @@ def close_pairs(x: np.ndarray, r: float) -> tuple[np.ndarray, np.ndarray]:
     size = 8 * len(x)
     while True:
         first, second = np.empty(size, dtype=np.int64), np.empty(size, dtype=np.int64)
-        count = _grid_pairs(x, float(r), *grid, first, second)
+        count = _find_pairs(x, float(r), *grid, first, second)
         if count <= size:
             break
         size = count

@@ -396,7 +396,7 @@ def _choose_method(method: str, n: int, p: CollisionAvoidance) -> str:
     if method == "auto":
         if p.activation_radius_m is None or n <= DENSE_MAX_N:
             return "dense"
-        from .close_pairs import _grid_pairs as grid_kernel
+        from .close_pairs import _find_pairs as grid_kernel
         from .swarm_laws import use_compiled
         return "grid" if use_compiled(n, "grid pair search", grid_kernel) else "kdtree"
     return method
