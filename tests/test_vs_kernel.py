@@ -115,6 +115,7 @@ def test_records_match_the_model_record(name):
             _close(np.atleast_1d(fast[key][k]).reshape(1, -1), np.atleast_1d(value).reshape(1, -1), key)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("scenario", ["vs-deep-space", "vs-orbit"])
 def test_built_in_stages_run_compiled_and_agree(scenario):
     """Seed A stages 1 and 2 (the orbit's deep-space twin too) on the kernel: the numpy path's
@@ -143,6 +144,7 @@ def _refusal(data: dict) -> str:
     return traj.stats["compiled_path"]
 
 
+@pytest.mark.slow
 def test_refusals_name_the_reason():
     base = copy.deepcopy(BASES["vs_continuous"])
     base["duration_s"] = 2.0
