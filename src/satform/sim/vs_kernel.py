@@ -41,7 +41,7 @@ from .plant_kernel import _derivative as _plant_derivative
 from .plant_kernel import origin_gravities
 from .kernels import normalize_attitude
 from ..control.tracking_kernel import (cross3, error_quaternion, mtv, mv, quat_matrix, quat_product,
-                                      formation_errors, per_satellite_matrix, relative_rate, rotate_conj,
+                                      formation_errors, relative_rate, rotate_conj,
                                       tracking_force, tracking_torque)
 
 __all__ = ["KERNEL", "VSPipeline", "evaluate_pipeline"]
@@ -353,12 +353,7 @@ class VSPipeline:
                     np.ascontiguousarray(g.goal.as_state()), bool(g.centripetal))
         design = c.design
         cap = c.max_position_error_m
-        self._tracking = (np.ascontiguousarray(np.broadcast_to(design.mass_kg, (N,)), dtype=float),
-                          np.ascontiguousarray(np.broadcast_to(design.inertia, (N, 3, 3)), dtype=float),
-                          per_satellite_matrix(c.K_r, N), per_satellite_matrix(c.K_v, N),
-                          per_satellite_matrix(c.K_omega, N),
-                          np.ascontiguousarray(np.broadcast_to(c.k_q, (N,)), dtype=float),
-                          math.inf if cap is None else float(cap),
+        self._tracking = (*c.gain_arrays(N), math.inf if cap is None else float(cap),
                           bool(c.cancel_orbital_terms and design.has_orbital_terms))
         frame = plant.frame
         rotating = isinstance(frame, LVLHFrame)

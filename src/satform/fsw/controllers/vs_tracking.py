@@ -102,17 +102,23 @@ class VSTracking(Controller):
         torque = self._torque(t, nav, q, desired, acc)
         return Command(force, torque, q), memory
 
+    def gain_arrays(self, n: int) -> tuple[np.ndarray, ...]:
+        """What the compiled law takes (cached per n): design masses (n,) kg and inertias (n, 3, 3)
+        kg·m², K_r, K_v, K_omega (n, 3, 3) and k_q (n,)."""
+        cached = getattr(self, "_gain_arrays", None)
+        if cached is None or cached[0] != n:
+            cached = self._gain_arrays = (
+                n, np.ascontiguousarray(np.broadcast_to(self.design.mass_kg, (n,)), dtype=float),
+                np.ascontiguousarray(np.broadcast_to(self.design.inertia, (n, 3, 3)), dtype=float),
+                per_satellite_matrix(self.K_r, n), per_satellite_matrix(self.K_v, n),
+                per_satellite_matrix(self.K_omega, n), np.ascontiguousarray(np.broadcast_to(self.k_q, (n,)), dtype=float))
+        return cached[1:]
+
     def _swarm_command(self, t: float, nav, q: np.ndarray, desired, acc) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`command`'s force and torque from the compiled law (a large swarm), (…, N, 3)."""
         shape = nav.position.shape
         n = shape[-2]
-        if getattr(self, "_gain_arrays", (None,))[0] != n:
-            self._gain_arrays = (n, np.ascontiguousarray(np.broadcast_to(self.design.mass_kg, (n,)), dtype=float),
-                                 np.ascontiguousarray(np.broadcast_to(self.design.inertia, (n, 3, 3)), dtype=float),
-                                 per_satellite_matrix(self.K_r, n), per_satellite_matrix(self.K_v, n),
-                                 per_satellite_matrix(self.K_omega, n),
-                                 np.ascontiguousarray(np.broadcast_to(self.k_q, (n,)), dtype=float))
-        _, mass, J, K_r, K_v, K_omega, k_q = self._gain_arrays
+        mass, J, K_r, K_v, K_omega, k_q = self.gain_arrays(n)
         cancel = self.cancel_orbital_terms and self.design.has_orbital_terms
         natural = self.design.natural_acceleration(t, nav) if cancel else 0.0
         w_frame = self.design.frame_rate_at(t)
