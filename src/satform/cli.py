@@ -1,4 +1,4 @@
-"""The ``satform`` command line (DESIGN A.3): list, show, run, report, campaign."""
+"""The ``satform`` command line (DESIGN A.3): list, show, run, report, campaign, tune."""
 
 from __future__ import annotations
 
@@ -250,9 +250,9 @@ def report(run_dir: Path = typer.Argument(..., metavar="DIR", help="a run direct
 
 
 # ------------------------------------------------------------------ campaign
-def _progress_bar(console):
+def _progress_bar(console, what: str = "campaign", unit: str = "runs"):
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-    return Progress(TextColumn("[bold]campaign"), BarColumn(), MofNCompleteColumn(), TextColumn("runs"),
+    return Progress(TextColumn(f"[bold]{what}"), BarColumn(), MofNCompleteColumn(), TextColumn(unit),
                     TimeElapsedColumn(), console=console, disable=not console.is_terminal)
 
 
@@ -324,6 +324,10 @@ def campaign_command(
 
 
 app.command("campaign")(campaign_command)
+
+from .cli_tune import tune_command  # noqa: E402  (its own module; it imports this one's helpers lazily)
+
+app.command("tune")(tune_command)
 
 
 @app.command()

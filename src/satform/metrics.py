@@ -12,7 +12,8 @@ from .control.collision import pairwise_min_distance
 if TYPE_CHECKING:
     import xarray as xr
 
-__all__ = ["common_metrics", "pairwise_min_distance", "delta_v", "final_errors", "max_abs_per_axis"]
+__all__ = ["common_metrics", "pairwise_min_distance", "delta_v", "final_errors", "max_abs_per_axis",
+           "position_settling_time", "POSITION_SETTLING_M"]
 
 
 def delta_v(time: np.ndarray, force: np.ndarray, mass: np.ndarray) -> np.ndarray:
@@ -25,12 +26,30 @@ def max_abs_per_axis(values: np.ndarray) -> float:
     return float(np.max(np.abs(values))) if values.size else 0.0
 
 
+#: ``position_settling_time_s``: every satellite within this distance of its target from then on (m)
+POSITION_SETTLING_M = 0.02
+
+
+def position_settling_time(time: np.ndarray, position: np.ndarray, target: np.ndarray,
+                           threshold_m: float = POSITION_SETTLING_M) -> float | None:
+    """The first recorded time from which every satellite stays within ``threshold_m`` of its
+    target (s); None when the last record is still outside. ``position`` (T, N, 3), ``target`` (N, 3)."""
+    outside = np.linalg.norm(position - target[None], axis=-1).max(axis=-1) > threshold_m
+    if outside[-1]:
+        return None
+    last_out = np.flatnonzero(outside)
+    return float(time[last_out[-1] + 1]) if last_out.size else float(time[0])
+
+
 def final_errors(ds: xr.Dataset) -> dict:
-    """``final_position_error_m`` and ``final_attitude_error_rad`` against the targets."""
-    out = {"final_position_error_m": None, "final_attitude_error_rad": None}
+    """``final_position_error_m``, ``final_attitude_error_rad`` and ``position_settling_time_s``
+    (every satellite within :data:`POSITION_SETTLING_M` of its target from then on) against the targets."""
+    out = {"final_position_error_m": None, "final_attitude_error_rad": None, "position_settling_time_s": None}
     if "target_position" in ds:
         err = np.linalg.norm(ds.position.values[-1] - ds.target_position.values, axis=-1)
         out["final_position_error_m"] = float(err.max())
+        out["position_settling_time_s"] = position_settling_time(ds.time.values, ds.position.values,
+                                                                 ds.target_position.values)
     if "target_attitude" in ds and "attitude" in ds:
         ang = quat_angle(quat_error(ds.attitude.values[-1], ds.target_attitude.values))
         out["final_attitude_error_rad"] = float(ang.max())
