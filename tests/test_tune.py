@@ -9,7 +9,6 @@ import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -21,7 +20,12 @@ from satform.cli import app
 from satform.metrics import position_settling_time
 from satform.scenario.loader import load_scenario
 from satform.tune import TuneError, run_tune
-from satform.tune.expressions import ExpressionError, parse_constraint, parse_objective, unflatten
+from satform.tune.expressions import (
+    ExpressionError,
+    parse_constraint,
+    parse_objective,
+    unflatten,
+)
 from satform.tune.space import ParamError, parse_param
 
 # A cheap scenario: seed B's four satellites over 20 s (the compiled attitude kernel).
@@ -265,3 +269,18 @@ def test_a_killed_tune_resumes_without_rerunning_completed_trials(tmp_path):
     np.testing.assert_array_equal(kept["param.controller.k_q"], ran_before["param.controller.k_q"])
     np.testing.assert_array_equal(kept[ERROR], ran_before[ERROR])
     assert math.isfinite(after[ERROR].min())
+
+
+@pytest.mark.slow
+def test_tune_on_a_dask_cluster(tmp_path):
+    """Trials run on the cluster's workers; each trial's value is the one its scenario gives alone."""
+    distributed = pytest.importorskip("dask.distributed")
+    with distributed.LocalCluster(n_workers=2, processes=True, threads_per_worker=1,
+                                  dashboard_address=None) as cluster:
+        result = run_tune(SCENARIO, params=[KQ], objectives=[ERROR], budget=3, out_dir=tmp_path / "t",
+                          overrides=SHORT, scheduler=cluster.scheduler_address)
+    assert (result.table.state == "ran").sum() == 3
+    row = result.table.iloc[-1]
+    scenario = load_scenario(SCENARIO, SHORT + [f"controller.k_q={row['param.controller.k_q']!r}",
+                                                f"seed={int(row['run_seeds'])}"])
+    assert simulate(scenario).summary["metrics"][ERROR] == pytest.approx(row[ERROR], rel=1e-12)

@@ -52,7 +52,8 @@ def trials_table(study, inputs) -> pd.DataFrame:
             row[PARAM_PREFIX + p.key] = t.params.get(p.key)
         row.update(runs=t.user_attrs.get("runs", 0), runs_failed=t.user_attrs.get("runs_failed", 0),
                    run_seeds=" ".join(str(s) for s in t.user_attrs.get("run_seeds", [])),
-                   wall_s=t.user_attrs.get("wall_s"), reason=t.user_attrs.get("reason", ""))
+                   wall_s=t.user_attrs.get("wall_s"), reason=t.user_attrs.get("reason", ""),
+                   warnings=" | ".join(t.user_attrs.get("warnings", [])))
         row.update(t.user_attrs.get("metrics", {}))
         rows.append(row)
     return pd.DataFrame(rows)

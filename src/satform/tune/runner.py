@@ -36,10 +36,24 @@ import numpy as np
 import tomli_w
 
 from .. import __version__
-from ..campaign import CampaignError, _check_dask, _stop_pool, _worker_init, plan_campaign, run_chunk
+from ..campaign import (
+    CampaignError,
+    _check_dask,
+    _stop_pool,
+    _worker_init,
+    plan_campaign,
+    run_chunk,
+)
 from ..files import atomic_write_text
 from ..scenario.loader import ScenarioError, scenario_text
-from .expressions import Constraint, Expression, ExpressionError, parse_constraint, parse_objective, unflatten
+from .expressions import (
+    Constraint,
+    Expression,
+    ExpressionError,
+    parse_constraint,
+    parse_objective,
+    unflatten,
+)
 from .space import Param, ParamError, parse_param, toml_value
 
 __all__ = ["TuneError", "TuneResult", "run_tune", "STATISTICS"]
@@ -226,12 +240,21 @@ def _metric_means(rows: list[dict]) -> dict:
 
 
 # ------------------------------------------------------------------ executors
+def run_trial(specs) -> tuple[list[dict], list[str]]:
+    """A trial's runs (:func:`satform.campaign.run_chunk`) and the distinct warnings they raised
+    (kept with the trial instead of printed by every worker)."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        rows = run_chunk(specs)
+    return rows, list(dict.fromkeys(str(w.message) for w in caught))[:5]
+
+
 class _InProcess:
     slots = 1
 
     def submit(self, specs) -> Future:
         future: Future = Future()
-        future.set_result(run_chunk(specs))
+        future.set_result(run_trial(specs))
         return future
 
     def wait_any(self, futures):
@@ -248,7 +271,7 @@ class _Processes:
                                         initializer=_worker_init)
 
     def submit(self, specs) -> Future:
-        return self.pool.submit(run_chunk, specs)
+        return self.pool.submit(run_trial, specs)
 
     def wait_any(self, futures):
         return wait(list(futures), return_when=FIRST_COMPLETED).done
@@ -270,7 +293,7 @@ class _Dask:
         self.slots = max(1, sum(self.client.nthreads().values()))
 
     def submit(self, specs):
-        return self.client.submit(run_chunk, specs, pure=False)
+        return self.client.submit(run_trial, specs, pure=False)
 
     def wait_any(self, futures):
         from dask.distributed import wait as dask_wait
@@ -439,7 +462,9 @@ def _search(study, inputs: TuneInputs, budget: int, pool, progress, on_trial) ->
             return run_now
         for future in pool.wait_any(in_flight):
             prepared = in_flight.pop(future)
-            rows = future.result()
+            rows, caught = future.result()
+            if caught:
+                prepared.trial.set_user_attr("warnings", caught)
             if not names_checked:
                 _check_names(inputs, prepared, rows)
                 names_checked = not rows[0].get("error")

@@ -29,7 +29,11 @@ class Param:
 
     def distribution(self):
         """The optuna distribution this parameter is sampled from."""
-        from optuna.distributions import CategoricalDistribution, FloatDistribution, IntDistribution
+        from optuna.distributions import (
+            CategoricalDistribution,
+            FloatDistribution,
+            IntDistribution,
+        )
         if self.choices:
             return CategoricalDistribution(list(self.choices))
         if self.scale == "int":
