@@ -87,6 +87,8 @@ def table(rows: list[dict], margin: float) -> str:
               f"{'solves':>8}{'p50 ms':>8}{'p99* ms':>8}{'final err (m)':>14}")]
     for flag, name in ((False, "rotated LOS"), (True, "rotated LOS + CBF")):
         rs = [r for r in rows if r["filter"] == flag]
+        if not rs:
+            continue
         d = np.array([r["min_distance_m"] for r in rs])
         p50 = np.median([r["p50"] for r in rs if r.get("p50") is not None] or [np.nan])
         p99 = np.max([r["p99"] for r in rs if r.get("p99") is not None] or [np.nan])
@@ -118,14 +120,20 @@ def main() -> None:
     p.add_argument("--min-separation", type=float, default=0.6, help="between start centres (m)")
     p.add_argument("--margin", type=float, default=0.05, help="safety_filter margin_m (m)")
     p.add_argument("--max-relative-speed", type=float, default=None, help="safety_filter max_relative_speed_m_s")
+    p.add_argument("--filter-only", action="store_true", help="run only the variant with the safety filter")
     args = p.parse_args()
-    jobs = [(k, args, f) for k in range(args.runs) for f in (False, True)]
+    variants = (True,) if args.filter_only else (False, True)
+    jobs = [(k, args, f) for k in range(args.runs) for f in variants]
     start = time.perf_counter()
     with ProcessPoolExecutor(args.workers) as pool:
         rows = list(pool.map(run_case, jobs, chunksize=2))
     wall = time.perf_counter() - start
     print(table(rows, args.margin))
-    print(paired(rows, args.margin))
+    if not args.filter_only:
+        print(paired(rows, args.margin))
+    inside = [(r["case"], round(r["min_distance_m"], 4)) for r in rows if r["filter"]
+              and r["min_distance_m"] < CONTACT_M + args.margin]
+    print(f"cases inside the keep-out radius with the filter (case, closest m): {inside or 'none'}")
     print(f"wall time {wall:.1f} s for {args.runs} cases × 2 variants on {args.workers} workers "
           f"({args.duration:g} s each)")
 

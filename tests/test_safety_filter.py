@@ -147,13 +147,13 @@ def test_solution_meets_the_cbf_rows_and_the_body_box(seed):
 
 def test_hand_value_of_the_cbf_bound():
     """Two satellites 0.6 m apart closing at 0.08 m/s, no tangential motion: the bound is
-    (2 a_b c − α h)/(2c + 2 a_b T) with h = 2 a_b (d − r − cT) − c²."""
+    (2 a_b c − α h)/(2c + 2 a_b T) with h = 2 a_b (d − r − cT − (w_i + w_j)T²) − c²."""
     p = np.array([[0.0, 0, 0], [0.6, 0, 0]])
     v = np.array([[0.04, 0, 0], [-0.04, 0, 0]])
     w = np.full(2, CAP_N / MASS_KG)
     rows = cbf_rows(p, v, None, np.array([0]), np.array([1]), w, np.array([KEEP_OUT_M]), 0.5, 0.5, 1.0)
     a_b, c = 0.5 * 2 * CAP_N / MASS_KG, 0.08
-    h = 2 * a_b * (0.6 - KEEP_OUT_M - c) - c * c
+    h = 2 * a_b * (0.6 - KEEP_OUT_M - c - 2 * CAP_N / MASS_KG) - c * c
     assert rows.h[0] == pytest.approx(h, rel=1e-12)
     assert rows.b[0] == pytest.approx((2 * a_b * c - 0.5 * h) / (2 * c + 2 * a_b), rel=1e-12)
     np.testing.assert_allclose(rows.n[0], [-1.0, 0.0, 0.0])

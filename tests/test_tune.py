@@ -106,7 +106,7 @@ def test_param_syntax():
     assert parse_param("a=['x', 'y']").choices == ("x", "y")
     for bad, rule in [("a", "expected"), ("a=5:1", "LOW must be < HIGH"), ("a=0:1:log", "LOW > 0"),
                       ("a=0.5:3:int", "whole"), ("a=1:2:cube", "'cube'"), ("a=[1]", "two choices"),
-                      ("a=x:2", "not a number"), ("=1:2", "empty"), ("a=1:inf", "finite")]:
+                      ("a=x:2", "not a number"), ("=1:2", "empty"), ("a=1:inf", "not a finite number")]:
         with pytest.raises(ParamError, match=rule):
             parse_param(bad)
 

@@ -13,7 +13,10 @@ h = d − r has relative degree 2 in the forces and the actuators are weak, so a
 alone acts too late. A pair closing at speed c = max(0, −ḋ) needs c²/(2 a_b) to stop when it can
 decelerate relative to each other by a_b; the safe set is "the gap exceeds the braking
 distance". The flight software holds its command for one period T (zero-order hold), during
-which the gap closes by about c·T, so the gap is tightened to g = d − r − c·T and
+which the gap closes by about c·T, and by up to (w_i + w_j)·T² more: the held command may change
+the relative speed by (w_i + w_j)·T (w_k = cap/m_k, the per-axis authority), and on/off thrusters
+deliver that early in the cycle, so it acts for most of T. The gap is tightened to
+g = d − r − c·T − (w_i + w_j)·T² and
 
     h_b = 2 a_b g − c²                      (m²/s²; h_b ≥ 0 ⇔ c ≤ √(2 a_b g))
 
@@ -162,7 +165,9 @@ def cbf_rows(p: np.ndarray, v: np.ndarray, a_nat: np.ndarray | None, i: np.ndarr
     d_dot = np.sum(n * dv, axis=-1)
     c = np.maximum(0.0, -d_dot)  # closing speed (m/s)
     a_b = braking * (w[i] + w[j])
-    g = d - keep_out_m - c * period_s  # gap tightened by one period of closing
+    # gap tightened by one period of closing at the present speed, and by what one held command can
+    # add to it: a relative Δv of up to (w_i + w_j)·T delivered early in the cycle, coasting ≈ T
+    g = d - keep_out_m - c * period_s - (w[i] + w[j]) * period_s ** 2
     h = 2.0 * a_b * g - c * c
     drift = (np.sum(dv * dv, axis=-1) - d_dot ** 2) / d  # tangential (centripetal) part of d̈
     if a_nat is not None:

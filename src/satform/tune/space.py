@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 import tomllib
 from dataclasses import dataclass
 
@@ -47,13 +46,11 @@ class Param:
 
 
 def _number(text: str, where: str) -> float:
+    from ..campaign_sweep import _number as finite_number
     try:
-        value = float(text)
-    except ValueError:
-        raise ParamError(f"{where}: {text!r} is not a number") from None
-    if not math.isfinite(value):
-        raise ParamError(f"{where}: {text!r} must be finite")
-    return value
+        return finite_number(text, where)
+    except ValueError as err:
+        raise ParamError(str(err)) from None
 
 
 def parse_param(item: str) -> Param:

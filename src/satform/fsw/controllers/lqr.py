@@ -26,7 +26,7 @@ from ...frames import LVLHFrame
 from ..signals import Command, attitude_quaternion
 from .base import Controller
 
-__all__ = ["LQRSpec", "LQRFormationKeeping", "cw_matrices", "lqr_gain"]
+__all__ = ["LQRSpec", "LQRFormationKeeping", "cw_matrices", "cw_mean_motion", "lqr_gain"]
 
 
 def cw_matrices(mean_motion_rad_s: float) -> tuple[np.ndarray, np.ndarray]:
@@ -38,6 +38,19 @@ def cw_matrices(mean_motion_rad_s: float) -> tuple[np.ndarray, np.ndarray]:
     A[3, 5], A[5, 3] = 2.0 * n, -2.0 * n
     B = np.vstack([np.zeros((3, 3)), np.eye(3)])
     return A, B
+
+
+def cw_mean_motion(context, who: str) -> float:
+    """The mean motion (rad/s) of the circular orbit whose LVLH frame the design model flies in;
+    a clear refusal (naming ``context.key`` and ``who``, e.g. "the LQR") for any other frame."""
+    frame = context.design.frame
+    if not isinstance(frame, LVLHFrame):
+        raise ValueError(f"{context.key}: {who} uses the Clohessy–Wiltshire model of the LVLH frame; "
+                         "use reference_frame = 'lvlh' (with an [orbit])")
+    if not getattr(frame.orbit, "constant_rate", False):
+        raise ValueError(f"{context.key}: {who} uses the Clohessy–Wiltshire model of a circular orbit; the "
+                         "[orbit] is elliptic (eccentricity)")
+    return float(frame.orbit.mean_motion)
 
 
 def lqr_gain(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray) -> np.ndarray:
@@ -74,17 +87,11 @@ class LQRFormationKeeping(Controller):
 
     @classmethod
     def build(cls, spec: LQRSpec, context) -> "LQRFormationKeeping":
-        frame = context.design.frame
-        if not isinstance(frame, LVLHFrame):
-            raise ValueError(f"{context.key}: the LQR uses the Clohessy–Wiltshire model of the LVLH frame; "
-                             "use reference_frame = 'lvlh' (with an [orbit])")
-        if not getattr(frame.orbit, "constant_rate", False):
-            raise ValueError(f"{context.key}: the LQR uses the Clohessy–Wiltshire model of a circular orbit; the "
-                             "[orbit] is elliptic (eccentricity)")
-        A, B = cw_matrices(frame.orbit.mean_motion)
+        n = cw_mean_motion(context, "the LQR")
+        A, B = cw_matrices(n)
         Q = np.diag([spec.q_position] * 3 + [spec.q_velocity] * 3)
         R = spec.r_acceleration * np.eye(3)
-        return cls(context.design, lqr_gain(A, B, Q, R), frame.orbit.mean_motion)
+        return cls(context.design, lqr_gain(A, B, Q, R), n)
 
     def command(self, t, nav, reference, memory, link, signals):
         d = reference.desired

@@ -93,10 +93,9 @@ from ...components.registry import Var, register
 from ...components.spec import Gain, Strict, as_matrix, check_gain
 from ...control.close_pairs import close_pairs
 from ...control.tracking import tracking_torque
-from ...frames import LVLHFrame
 from ..signals import Command, attitude_quaternion
 from .base import Controller
-from .lqr import cw_matrices
+from .lqr import cw_matrices, cw_mean_motion
 
 __all__ = ["MPCSpec", "MPCFormation", "discrete_cw", "riccati_terminal", "discrete_lqr_gain"]
 
@@ -286,20 +285,14 @@ class MPCFormation(Controller):
     @classmethod
     def build(cls, spec: MPCSpec, context) -> "MPCFormation":
         key = context.key
-        frame = context.design.frame
-        if not isinstance(frame, LVLHFrame):
-            raise ValueError(f"{key}: the MPC predicts with the Clohessy–Wiltshire model of the LVLH frame; "
-                             "use reference_frame = 'lvlh' (with an [orbit])")
-        if not getattr(frame.orbit, "constant_rate", False):
-            raise ValueError(f"{key}: the MPC predicts with the Clohessy–Wiltshire model of a circular orbit; the "
-                             "[orbit] is elliptic (eccentricity)")
+        mean_motion = cw_mean_motion(context, "the MPC's prediction")
         if context.period_s is None:
             raise ValueError(f"{key}: the MPC is a sampled controller; give flight_software.period_s")
         if spec.mode == "joint" and context.n > MAX_JOINT_N:
             raise ValueError(f"{key}.mode: a joint QP holds at most {MAX_JOINT_N} satellites ({context.n} given); "
                              "use mode = 'distributed'")
         lead = () if context.batch_seeds is None else (len(context.batch_seeds),)
-        return cls(spec, context.design, frame.orbit.mean_motion, context.period_s, context.force_capacity_N,
+        return cls(spec, context.design, mean_motion, context.period_s, context.force_capacity_N,
                    _contact_distances(context), as_matrix(spec.K_omega, f"{key}.K_omega"), lead)
 
     # ------------------------------------------------------------------ limits and layout
