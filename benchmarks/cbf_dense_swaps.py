@@ -134,7 +134,7 @@ def main() -> None:
     inside = [(r["case"], round(r["min_distance_m"], 4)) for r in rows if r["filter"]
               and r["min_distance_m"] < CONTACT_M + args.margin]
     print(f"cases inside the keep-out radius with the filter (case, closest m): {inside or 'none'}")
-    print(f"wall time {wall:.1f} s for {args.runs} cases × 2 variants on {args.workers} workers "
+    print(f"wall time {wall:.1f} s for {args.runs} cases × {len(variants)} variant(s) on {args.workers} workers "
           f"({args.duration:g} s each)")
 
 
