@@ -239,3 +239,12 @@ def test_batched_equals_unbatched():
         _, one, _ = shape(make_filter(n=4, activation_m=1.2), nav_b, force_b)
         np.testing.assert_allclose(out.reference_force()[b], one.reference_force(), atol=1e-12)  # N
     assert signals.values[f.key].active.shape == (3,)
+
+
+def test_contact_distance_below_the_vehicles_diameter_is_refused():
+    """SPHERES are 0.22 m across: a smaller contact distance would let them touch unseen."""
+    assert "below the vehicles' own diameter" in build_error(sf_data(contact_distance_m=0.01))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", satform.scenario.ScenarioWarning)
+        b = build(validate_scenario(sf_data(contact_distance_m=0.3), "test"))
+    assert b.attrs["safety_filter_keep_out_m"] == pytest.approx(0.3 + MARGIN_M)

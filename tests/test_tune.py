@@ -84,6 +84,18 @@ def test_bad_constraints_are_refused(text, rule):
         parse_constraint(text)
 
 
+def test_shape_and_arity_are_checked_even_when_a_metric_is_null():
+    _, expr = parse_objective("settling_time_s + k_omega_final")
+    with pytest.raises(ExpressionError, match="4 values"):
+        expr.value(unflatten({"settling_time_s": None, **{f"k_omega_final.{i}": 1.0 for i in range(1, 5)}}),
+                   _keys({}))
+    with pytest.raises(ExpressionError, match="sqrt takes one argument"):
+        parse_objective("sqrt(final_attitude_error_rad, 2)")
+    with pytest.raises(ExpressionError, match="one direction"):
+        parse_objective("min:max:final_attitude_error_rad")
+    assert parse_objective("log(x - 1)")[1].value({"x": 0.5}, _keys({})) is None  # not finite: null
+
+
 def test_bad_objectives_are_refused():
     with pytest.raises(ExpressionError, match="comparison"):
         parse_objective("settling_time_s < 3")
@@ -106,7 +118,8 @@ def test_param_syntax():
     assert parse_param("a=['x', 'y']").choices == ("x", "y")
     for bad, rule in [("a", "expected"), ("a=5:1", "LOW must be < HIGH"), ("a=0:1:log", "LOW > 0"),
                       ("a=0.5:3:int", "whole"), ("a=1:2:cube", "'cube'"), ("a=[1]", "two choices"),
-                      ("a=x:2", "not a number"), ("=1:2", "empty"), ("a=1:inf", "not a finite number")]:
+                      ("a=x:2", "not a number"), ("=1:2", "empty"), ("a=1:inf", "not a finite number"),
+                      ("a=[5, 5]", "more than once")]:
         with pytest.raises(ParamError, match=rule):
             parse_param(bad)
 
@@ -183,6 +196,21 @@ def test_metric_constraints_mark_trials_infeasible(tmp_path):
 
 
 @pytest.mark.slow
+def test_the_objective_is_the_statistic_over_the_runs(tmp_path):
+    """--seeds 3 --statistic max: the table's objective is the largest of the three runs' values
+    (each rerun alone here), not their mean."""
+    result = run_tune(SCENARIO, params=[KQ], objectives=[ERROR], budget=2, out_dir=tmp_path / "t", seeds=3,
+                      statistic="max", overrides=SHORT, workers=1)
+    row = result.table.iloc[0]
+    alone = [simulate(load_scenario(SCENARIO, SHORT + [f"controller.k_q={float(row['param.controller.k_q'])!r}",
+                                                       f"seed={seed}"])).summary["metrics"][ERROR]
+             for seed in map(int, row["run_seeds"].split())]
+    assert row[ERROR] == pytest.approx(max(alone), rel=1e-12)
+    assert row["mean." + ERROR] == pytest.approx(np.mean(alone), rel=1e-12)
+    assert max(alone) > np.mean(alone)
+
+
+@pytest.mark.slow
 def test_two_objectives_give_a_pareto_front(tmp_path):
     out = tmp_path / "t"
     result = run_tune(SCENARIO, params=[KQ, "controller.epsilon_fraction=0.3:0.95"],
@@ -210,6 +238,7 @@ def test_bad_inputs_are_refused_before_anything_is_written(tmp_path):
         (dict(sampler="grid"), "--sampler"),
         (dict(budget=0), "--budget"),
         (dict(overrides=SHORT + ["controller.k_q=5"]), "also given with --set"),
+        (dict(dispersions=["controller.k_q=normal(100, 1)"]), "also given with --disperse"),
     ]
     for change, rule in cases:
         kwargs = dict(params=[KQ], objectives=[ERROR], budget=1, out_dir=out, overrides=SHORT, workers=1) | change
@@ -219,9 +248,14 @@ def test_bad_inputs_are_refused_before_anything_is_written(tmp_path):
 
 
 def test_an_unknown_metric_is_named_after_the_first_trial(tmp_path):
-    with pytest.raises(ExpressionError, match="settling_tme_s.*neither a metric.*settling_time_s"):
-        run_tune(SCENARIO, params=[KQ], objectives=["settling_tme_s"], budget=4, out_dir=tmp_path / "t",
-                 overrides=SHORT, workers=1)
+    out = tmp_path / "t"
+    with pytest.raises(ExpressionError, match="--objective 'settling_tme_s'.*neither a metric.*did you mean "
+                                              "'settling_time_s'"):
+        run_tune(SCENARIO, params=[KQ], objectives=["settling_tme_s"], budget=4, out_dir=out, overrides=SHORT,
+                 workers=1)
+    assert not out.exists()  # nothing left behind: the corrected command can use the same --out
+    result = run_tune(SCENARIO, params=[KQ], objectives=[ERROR], budget=1, out_dir=out, overrides=SHORT, workers=1)
+    assert result.trials_run == 1
 
 
 def test_cli_tune_and_its_errors(tmp_path):
@@ -281,6 +315,6 @@ def test_tune_on_a_dask_cluster(tmp_path):
                           overrides=SHORT, scheduler=cluster.scheduler_address)
     assert (result.table.state == "ran").sum() == 3
     row = result.table.iloc[-1]
-    scenario = load_scenario(SCENARIO, SHORT + [f"controller.k_q={row['param.controller.k_q']!r}",
+    scenario = load_scenario(SCENARIO, SHORT + [f"controller.k_q={float(row['param.controller.k_q'])!r}",
                                                 f"seed={int(row['run_seeds'])}"])
     assert simulate(scenario).summary["metrics"][ERROR] == pytest.approx(row[ERROR], rel=1e-12)

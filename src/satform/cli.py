@@ -6,6 +6,7 @@ import json
 import logging
 import os
 import re
+import shlex
 import sys
 import warnings
 from datetime import datetime
@@ -305,11 +306,11 @@ def campaign_command(
             _fail(str(err))
         except KeyboardInterrupt:
             bar.stop()
-            again = " ".join(sys.argv[1:]) or f"campaign {name} --runs {runs} --out {out_dir}"
+            again = shlex.join(sys.argv[1:]) or f"campaign {name} --runs {runs} --out {out_dir}"
             kept = (f"the finished chunks are kept in {out_dir}/runs" if any(Path(out_dir, "runs").glob("chunk-*.parquet"))
                     else "no chunk had finished yet")
             console.print(f"interrupted: {kept}; run `satform {again}` again to resume", markup=False,
-                          highlight=False)
+                          highlight=False, soft_wrap=True)
             raise typer.Exit(130)
     for message in result.warnings:
         console.print(f"[yellow]warning:[/] {escape(message)}", highlight=False)

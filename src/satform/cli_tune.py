@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import shlex
+import signal
 import sys
 from pathlib import Path
 from typing import List, Optional
@@ -11,6 +13,10 @@ import typer
 from .campaign import DISPERSION_SYNTAX
 from .tune.runner import STATISTICS
 from .tune.space import PARAM_SYNTAX
+
+
+def _interrupt(signum, frame) -> None:
+    raise KeyboardInterrupt
 
 
 def tune_command(
@@ -49,6 +55,7 @@ def tune_command(
     from .tune.expressions import ExpressionError
     from .tune.outputs import describe_best
     from .tune.runner import make_inputs
+    signal.signal(signal.SIGTERM, _interrupt)  # a `kill` ends it like Ctrl-C: workers stopped, resume hint
     bar = _progress_bar(console, "tune", "trials")
     with bar:
         task = bar.add_task("trials", total=budget)
@@ -61,9 +68,9 @@ def tune_command(
             _fail(str(err))
         except KeyboardInterrupt:
             bar.stop()
-            again = " ".join(sys.argv[1:])
-            console.print(f"interrupted: the finished trials are kept in {out_dir}/tune.db; run `satform {again}` "
-                          "again to resume", markup=False, highlight=False)
+            console.print(f"interrupted: the finished trials are kept in {out_dir}/tune.db; run this again to resume:",
+                          markup=False, highlight=False)
+            console.print(shlex.join(["satform", *sys.argv[1:]]), markup=False, highlight=False, soft_wrap=True)
             raise typer.Exit(130)
     inputs = make_inputs(name, param, objective, constraint, seeds=seeds, statistic=statistic, overrides=set_,
                          dispersions=disperse, sampler=sampler, seed=seed)

@@ -422,9 +422,24 @@ def _meets(z: np.ndarray, rows: PairRows, li: np.ndarray, lj: np.ndarray, M: np.
 
 
 def _diameters(spec: SafetyFilterSpec, context) -> np.ndarray:
-    """Each satellite's diameter (N,) m: ``contact_distance_m``, else its vehicle's."""
-    if spec.contact_distance_m is not None:
-        return np.full(context.n, spec.contact_distance_m)
+    """Each satellite's diameter (N,) m: its vehicle's, or ``contact_distance_m`` — required where
+    a satellite has no vehicle, and refused below the vehicles' own (they would touch inside the
+    keep-out radius)."""
+    vehicles = _vehicle_diameters(context)
+    if spec.contact_distance_m is None:
+        if vehicles is None:
+            raise ValueError(f"{context.key}.contact_distance_m: needed — a satellite has no vehicle, so no diameter "
+                             "to take the contact distance from")
+        return vehicles
+    if vehicles is not None and spec.contact_distance_m < float(vehicles.max()):
+        raise ValueError(f"{context.key}.contact_distance_m = {spec.contact_distance_m:g} m: below the vehicles' own "
+                         f"diameter ({float(vehicles.max()):g} m), so they could touch outside the keep-out radius; "
+                         "leave it out, or widen the radius with margin_m")
+    return np.full(context.n, spec.contact_distance_m)
+
+
+def _vehicle_diameters(context) -> np.ndarray | None:
+    """The diameters (N,) m of the satellites' vehicle files; None if a satellite has no vehicle."""
     from ..actuators.thrusters import load_vehicle
     scenario = context.scenario
     if scenario.swarm is not None:
@@ -434,8 +449,7 @@ def _diameters(spec: SafetyFilterSpec, context) -> np.ndarray:
     else:
         names = [s.vehicle for s in scenario.satellites]
     if any(name is None for name in names):
-        raise ValueError(f"{context.key}.contact_distance_m: needed — a satellite has no vehicle, so no diameter "
-                         "to take the contact distance from")
+        return None
     return np.array([load_vehicle(name).diameter_m for name in names], dtype=float)
 
 

@@ -20,6 +20,7 @@ expression null (:data:`None`).
 from __future__ import annotations
 
 import ast
+import difflib
 import math
 import operator
 import re
@@ -74,34 +75,43 @@ class Expression:
     text: str
     tree: ast.expr
     names: tuple[str, ...]  # the dotted names, in the placeholders' order (``_n0``, ``_n1``, …)
+    what: str = "--objective"  # the option it came from, for messages
 
     def value(self, metrics: Mapping, keys: Callable[[str], object]) -> float | None:
         """The expression's value for one run: ``metrics`` (name → value) first, then
         ``keys(dotted)`` (a scenario key's value; raises KeyError when there is none).
-        None when a metric it reads is null."""
-        values = {}
+        None when a metric it reads is null, or when the value is not finite (log(−1), x/0).
+        Every name is checked, and the result must be one number, even when a metric is null."""
+        values, null = {}, False
         for i, name in enumerate(self.names):
             if name in metrics:
                 v = metrics[name]
                 if _missing(v):
-                    return None
+                    null, v = True, np.nan  # stands in for the arity check (a null list metric passes as one)
             else:
                 try:
                     v = keys(name)
                 except KeyError:
-                    raise ExpressionError(f"{self.text!r}: {name!r} is neither a metric of the run nor a key of the "
-                                          f"scenario (metrics: {', '.join(sorted(_public(metrics)))})") from None
+                    raise ExpressionError(self._unknown(name, metrics)) from None
             values[f"_n{i}"] = v
         try:
             with np.errstate(all="ignore"):
                 out = _evaluate(self.tree, values, self.text)
         except (TypeError, ValueError) as err:
-            raise ExpressionError(f"{self.text!r}: {err}") from None
+            raise ExpressionError(f"{self.what} {self.text!r}: {err}") from None
         out = np.asarray(out, dtype=float)
         if out.size != 1:
-            raise ExpressionError(f"{self.text!r}: gives {out.size} values (a list metric needs min, max, sum or mean "
-                                  "around it)")
-        return float(out.reshape(()))
+            raise ExpressionError(f"{self.what} {self.text!r}: gives {out.size} values (a list metric needs min, max, "
+                                  "sum or mean around it)")
+        value = float(out.reshape(()))
+        return None if null or not math.isfinite(value) else value
+
+    def _unknown(self, name: str, metrics: Mapping) -> str:
+        known = sorted(_public(metrics))
+        close = difflib.get_close_matches(name, known, n=1, cutoff=0.6)
+        hint = f"; did you mean {close[0]!r}?" if close else ""
+        return (f"{self.what} {self.text!r}: {name!r} is neither a metric of the run nor a key of the scenario{hint} "
+                f"(metrics: {', '.join(known)})")
 
 
 def _public(metrics: Mapping) -> list[str]:
@@ -177,6 +187,8 @@ def _check(node: ast.AST, text: str, what: str) -> None:
         if isinstance(sub, ast.Call) and (not isinstance(sub.func, ast.Name) or sub.func.id not in _FUNCTIONS
                                           or sub.keywords or not sub.args):
             raise ExpressionError(f"{what} {text!r}: only {', '.join(_FUNCTIONS)} can be called, with arguments")
+        if isinstance(sub, ast.Call) and sub.func.id not in ("min", "max") and len(sub.args) != 1:
+            raise ExpressionError(f"{what} {text!r}: {sub.func.id} takes one argument, got {len(sub.args)}")
 
 
 def _evaluate(node: ast.expr, values: dict, text: str):
@@ -202,11 +214,14 @@ def parse_objective(text: str) -> tuple[str, Expression]:
     direction, body = "minimize", text.strip()
     for prefix, name in (("min:", "minimize"), ("max:", "maximize")):
         if body.startswith(prefix):
-            direction, body = name, body[len(prefix):]
+            direction, body = name, body[len(prefix):].strip()
+            break
+    if body.startswith(("min:", "max:")):
+        raise ExpressionError(f"--objective {text!r}: give one direction, min: or max:")
     tree = _parse(body, "--objective")
     if isinstance(tree, ast.Compare):
         raise ExpressionError(f"--objective {text!r}: a comparison; put it in a --constraint")
-    return direction, Expression(body.strip(), tree, _placeholders(body)[1])
+    return direction, Expression(body.strip(), tree, _placeholders(body)[1], "--objective")
 
 
 def parse_constraint(text: str) -> Constraint:
@@ -219,6 +234,6 @@ def parse_constraint(text: str) -> Constraint:
         for sub in ast.walk(side):
             if isinstance(sub, ast.Compare):
                 raise ExpressionError(f"--constraint {text!r}: one comparison only")
-    left = Expression(text.strip(), tree.left, names)
-    right = Expression(text.strip(), tree.comparators[0], names)
+    left = Expression(text.strip(), tree.left, names, "--constraint")
+    right = Expression(text.strip(), tree.comparators[0], names, "--constraint")
     return Constraint(text.strip(), left, _SENSE[type(tree.ops[0])], right)

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import copy
 import math
+import shlex
 from pathlib import Path
 
 import numpy as np
@@ -17,11 +18,13 @@ import pandas as pd
 import tomli_w
 
 from ..files import atomic_write, atomic_write_text, strict_json
-from ..scenario.loader import apply_overrides
+from ..scenario.loader import apply_overrides, scenario_folder
 
 __all__ = ["trials_table", "feasible_best", "pareto_front", "write_outputs"]
 
 PARAM_PREFIX = "param."
+#: the metrics' means over a trial's runs (the objective columns hold the --statistic's value)
+MEAN_PREFIX = "mean."
 
 
 def _state(trial) -> str:
@@ -36,7 +39,8 @@ def _state(trial) -> str:
 
 def trials_table(study, inputs) -> pd.DataFrame:
     """One row per trial: number, state, feasible, objective values, constraint violations,
-    searched values (``param.KEY``), runs, wall time, reason and the metrics' means over the runs."""
+    searched values (``param.KEY``), runs, wall time, reason and the metrics' means over the runs
+    (``mean.METRIC``)."""
     rows = []
     names = [expr.text for _, expr in inputs.objectives]
     for t in study.get_trials(deepcopy=False):
@@ -54,7 +58,7 @@ def trials_table(study, inputs) -> pd.DataFrame:
                    run_seeds=" ".join(str(s) for s in t.user_attrs.get("run_seeds", [])),
                    wall_s=t.user_attrs.get("wall_s"), reason=t.user_attrs.get("reason", ""),
                    warnings=" | ".join(t.user_attrs.get("warnings", [])))
-        row.update(t.user_attrs.get("metrics", {}))
+        row.update({MEAN_PREFIX + k: v for k, v in t.user_attrs.get("metrics", {}).items()})
         rows.append(row)
     return pd.DataFrame(rows)
 
@@ -80,9 +84,11 @@ def feasible_best(table: pd.DataFrame, inputs) -> pd.Series | None:
 
 
 def pareto_front(table: pd.DataFrame, inputs) -> pd.DataFrame:
-    """The feasible trials that no other feasible trial dominates (all objectives at least as good,
-    one better), sorted by the first objective."""
+    """The feasible trials with finite objectives that no other such trial dominates (all
+    objectives at least as good, one better), sorted by the first objective."""
     ok = table[table["feasible"]] if len(table) else table
+    if len(ok):
+        ok = ok[np.isfinite(_signed(ok, inputs)).all(axis=1)]
     if not len(ok):
         return ok
     v = _signed(ok, inputs)
@@ -92,18 +98,40 @@ def pareto_front(table: pd.DataFrame, inputs) -> pd.DataFrame:
 
 
 def _scenario_toml(base: dict, inputs, trial: pd.Series) -> str:
-    """The scenario with the trial's values, as a TOML file a user runs with ``satform run``; its
-    ``seed`` is the trial's first run's, so that the run reproduces that run."""
+    """The scenario with the trial's values, as a TOML file a user runs (relative ``class`` files
+    of Python components made absolute). Without dispersions its ``seed`` is the trial's first
+    run's, so that ``satform run`` reproduces that run; with them it keeps the scenario's seed, so
+    that ``satform campaign FILE --runs K --disperse ...`` (the tune's) reproduces the trial's runs."""
     sets = [f"{p.key}={_toml(trial[PARAM_PREFIX + p.key])}" for p in inputs.params]
-    data = apply_overrides(copy.deepcopy(base), sets)
+    data = _absolute_classes(apply_overrides(copy.deepcopy(base), sets), scenario_folder(inputs.scenario))
     seeds = str(trial.get("run_seeds", "") or "").split()
-    if seeds:
+    if seeds and not inputs.dispersions:
         data["seed"] = int(seeds[0])
+        again = "`satform run` of this file reproduces the first"
+    else:
+        again = (f"`satform campaign` of this file with --runs {inputs.seeds} "
+                 + " ".join(f"--disperse {shlex.quote(d)}" for d in inputs.dispersions) + " reproduces them")
     values = ", ".join(f"{expr.text} = {trial[expr.text]:.6g}" for _, expr in inputs.objectives)
     head = (f"# satform tune: trial {int(trial['trial'])} of {inputs.scenario} ({values}, "
-            f"{inputs.statistic} over runs with seeds {' '.join(seeds)})\n"
+            f"{inputs.statistic} over {inputs.seeds} run(s), seeds {' '.join(seeds)}; {again})\n"
             + "".join(f"#   {s}\n" for s in sets))
     return head + tomli_w.dumps(data)
+
+
+def _absolute_classes(node, folder: Path | None):
+    """``class = "FILE.py:Name"`` of Python components with FILE relative to the scenario's folder
+    made absolute (the tune's files live elsewhere)."""
+    if isinstance(node, list):
+        return [_absolute_classes(v, folder) for v in node]
+    if not isinstance(node, dict):
+        return node
+    out = {k: _absolute_classes(v, folder) for k, v in node.items()}
+    ref = out.get("class")
+    if out.get("type") == "python" and isinstance(ref, str) and folder is not None:
+        file, colon, name = ref.rpartition(":")
+        if colon and file.endswith(".py") and not Path(file).is_absolute():
+            out["class"] = f"{(folder / file).resolve()}:{name}"
+    return out
 
 
 def _toml(value) -> str:
@@ -142,7 +170,12 @@ def _write_best(out: Path, base: dict, inputs, table: pd.DataFrame, best) -> lis
         atomic_write_text(out / "best.toml", _scenario_toml(base, inputs, best))
         written.append(out / "best.toml")
     if len(inputs.objectives) == 2:
-        for _, trial in pareto_front(table, inputs).iterrows():
+        front = pareto_front(table, inputs)
+        keep = {f"trial-{int(t):04d}.toml" for t in front["trial"]}
+        for stale in (out / "pareto").glob("trial-*.toml"):  # off the front since an earlier invocation
+            if stale.name not in keep:
+                stale.unlink()
+        for _, trial in front.iterrows():
             path = out / "pareto" / f"trial-{int(trial['trial']):04d}.toml"
             path.parent.mkdir(exist_ok=True)
             atomic_write_text(path, _scenario_toml(base, inputs, trial))
@@ -185,7 +218,7 @@ def _summary(table: pd.DataFrame, inputs, best, *, complete: bool, wall_s, run_n
 def describe_best(best: dict | None, inputs) -> str:
     """One line for the console: the best trial's objective(s) and values."""
     if best is None:
-        return "no feasible trial"
+        return "no feasible trial with a finite objective"
     values = ", ".join(f"{e.text} = {_fmt(best[e.text])}" for _, e in inputs.objectives)
     params = ", ".join(f"{p.key} = {_fmt(best[PARAM_PREFIX + p.key])}" for p in inputs.params)
     return f"best: trial {best['trial']}: {values} ({params})"

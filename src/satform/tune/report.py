@@ -90,13 +90,20 @@ def param_figures(table: pd.DataFrame, inputs) -> list[dict]:
 
 
 def _best_table(table: pd.DataFrame, inputs, n: int = 20) -> str:
+    """The best feasible trials by the first objective (with two objectives: the Pareto front
+    first, marked, then the rest); trials with a null objective are left out."""
     _, expr = inputs.objectives[0]
-    ok = table[table["feasible"]]
+    ok = table[table["feasible"] & table[[e.text for _, e in inputs.objectives]].notna().all(axis=1)]
     if not len(ok):
-        return "<p>No trial was feasible.</p>"
+        return "<p>No feasible trial has a finite objective.</p>"
     ascending = inputs.objectives[0][0] == "minimize"
-    top = ok.sort_values(expr.text, ascending=ascending, kind="stable").head(n)
+    top = ok.sort_values(expr.text, ascending=ascending, kind="stable")
     cols = ["trial"] + [e.text for _, e in inputs.objectives] + [PARAM_PREFIX + p.key for p in inputs.params]
+    if len(inputs.objectives) == 2:
+        front = set(pareto_front(table, inputs)["trial"])
+        top = top.assign(pareto=top["trial"].isin(front)).sort_values("pareto", ascending=False, kind="stable")
+        cols = cols[:3] + ["pareto"] + cols[3:]
+    top = top.head(n)
     return _table("best-trials", cols, [tuple(r) for r in top[cols].itertuples(index=False)])
 
 

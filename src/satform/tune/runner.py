@@ -117,11 +117,14 @@ def make_inputs(scenario: str | Path, params: Sequence[str], objectives: Sequenc
     if not parsed:
         raise TuneError("--param: give at least one KEY=LOW:HIGH to search")
     keys = [p.key for p in parsed]
+    dispersed = {d.split("=", 1)[0].strip() for d in dispersions}
     for key in keys:
         if keys.count(key) > 1:
             raise TuneError(f"--param {key}: given more than once")
         if key in {o.split("=", 1)[0].strip() for o in overrides}:
             raise TuneError(f"--param {key}: also given with --set; a searched key takes the trial's value")
+        if key in dispersed:
+            raise TuneError(f"--param {key}: also given with --disperse; a searched key takes the trial's value")
     if not 1 <= len(objs) <= 2:
         raise TuneError(f"--objective: give one or two objectives, got {len(objs)}")
     if seeds < 1:
@@ -525,21 +528,40 @@ def run_tune(scenario: str | Path, *, params: Sequence[str], objectives: Sequenc
                          overrides=overrides, dispersions=dispersions, sampler=sampler, seed=seed)
     out = check_tune_dir(out_dir)
     base = prepare_base(inputs)
+    fresh = not (out / "tune.toml").is_file()
     _claim(out, inputs)
     study = _open_study(out, inputs, concurrent=workers > 1 or scheduler is not None)
     requeued = _requeue_interrupted(study)
     resumed = simulated_trials(study)
+    if resumed >= budget:
+        log.warning("%s already holds %d trials that ran (--budget %d): nothing to run; give a larger --budget to "
+                    "search on", out, resumed, budget)
     pool = _executor(workers, scheduler)
     finished = False
     try:
         run_now = _search(study, inputs, budget, pool, progress, lambda: write_outputs(out, study, inputs, base,
                                                                                        partial=True))
         finished = True
+    except ExpressionError:
+        if fresh and simulated_trials(study) == 0:
+            _forget(out)  # a name no run has: nothing was found, so leave no tune to resume
+        raise
     finally:
         pool.close(finished)
     table, best, files = write_outputs(out, study, inputs, base, partial=False,
                                        wall_s=time.perf_counter() - start, run_now=run_now, resumed=resumed)
     return TuneResult(out, table, best, run_now, resumed, requeued, time.perf_counter() - start, files)
+
+
+def _forget(out: Path) -> None:
+    """Remove what this invocation wrote in a new tune directory (a bad objective or constraint,
+    found at the first run), so that the corrected command can use the same ``--out``."""
+    for name in ("tune.toml", "tune.db", "trials.csv", "tune.json"):
+        (out / name).unlink(missing_ok=True)
+    try:
+        out.rmdir()
+    except OSError:
+        pass  # not empty: it held something before
 
 
 def prepare_base(inputs: TuneInputs) -> dict:

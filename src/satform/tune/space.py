@@ -68,6 +68,8 @@ def parse_param(item: str) -> Param:
             raise ParamError(f"{where}: the choices are not a TOML list ({err})") from None
         if len(choices) < 2:
             raise ParamError(f"{where}: give at least two choices")
+        if len(set(map(repr, choices))) < len(choices):
+            raise ParamError(f"{where}: a choice is given more than once")
         if any(isinstance(c, (list, dict)) for c in choices):
             raise ParamError(f"{where}: choices must be numbers, strings or booleans")
         return Param(key, choices=tuple(choices))
