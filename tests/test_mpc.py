@@ -258,3 +258,26 @@ def test_spheres_reconfiguration_with_mpc(mode):
     assert m["final_position_error_m"] < 0.02
     assert m["max_force_per_axis_N"] <= 0.2 + 1e-12
     assert m["mpc_infeasible_samples"] <= 3
+
+
+def test_a_batch_of_runs_gets_each_run_its_own_plan():
+    """Two runs in one batched model (leading axis 2), each with its own state and an encounter:
+    the batched command equals each run's command from an unbatched controller."""
+    sats = ("\n[[satellites]]\nposition_m = [0.0, 0.0, 0.0]\nstation_m = [1.0, 0.0, 0.0]"
+            "\n[[satellites]]\nposition_m = [1.0, 0.0, 0.0]\nstation_m = [0.0, 0.0, 0.0]")
+    data = _scenario('type = "mpc"\ntolerance = 1e-8', sats)
+    pos = np.array([[[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]], [[0.1, 0.05, 0.0], [0.8, 0.0, 0.02]]])
+    vel = np.array([[[0.02, 0.0, 0.0], [-0.02, 0.0, 0.0]], [[0.0, 0.01, 0.0], [-0.03, 0.0, 0.0]]])
+    goal = pos[:, ::-1]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", satform.scenario.ScenarioWarning)
+        batched = build(validate_scenario(data, "test"), batch_seeds=[1, 2]).model.fsw.controller
+    nav = PlantState(pos, vel, np.tile(IDENTITY, (2, 2, 1)), np.zeros((2, 2, 3)))
+    z = np.zeros((2, 2, 3))
+    ref = Reference(DesiredStates(goal, z, np.tile(IDENTITY, (2, 2, 1)), z), DesiredAccelerations(z, z))
+    command, _ = batched.command(0.0, nav, ref, batched.initial_memory(), None, None)
+    for b in range(2):
+        alone = _controller(data)
+        single, _ = alone.command(0.0, _nav(pos[b], vel[b]), _reference(goal[b]), alone.initial_memory(), None, None)
+        np.testing.assert_allclose(command.force_ref[b], single.force_ref, rtol=1e-6, atol=1e-9)
+    assert not np.allclose(command.force_ref[0], command.force_ref[1])
