@@ -78,9 +78,12 @@ def tune_command(
         console.print(f"resumed: {result.trials_resumed} trials were already done, {result.trials_run} run now"
                       + (f" ({result.interrupted_requeued} interrupted ones asked again)"
                          if result.interrupted_requeued else ""), highlight=False)
-    states = result.table["state"].value_counts().to_dict()
-    out.print(f"{len(result.table)} trials ({', '.join(f'{k} {v}' for k, v in states.items())}), "
-              f"{int(result.table['feasible'].sum())} feasible, in {result.wall_time_s:.1f} s", highlight=False)
+    table = result.table
+    states = table["state"].value_counts().to_dict()
+    feasible = table[table["feasible"]]
+    finite = int(feasible[[e.text for _, e in inputs.objectives]].notna().all(axis=1).sum())
+    out.print(f"{len(table)} trials ({', '.join(f'{k} {v}' for k, v in states.items())}), {len(feasible)} feasible "
+              f"({finite} with a finite objective), in {result.wall_time_s:.1f} s", highlight=False)
     out.print(describe_best(result.best, inputs), highlight=False, markup=False)
     wrote = ", ".join(sorted({p.relative_to(Path(out_dir)).parts[0] for p in result.files}))
     out.print(f"wrote {out_dir}/ ({wrote})", highlight=False, markup=False)

@@ -306,7 +306,8 @@ class SafetyFilter(Shaper):
         period = context.period_s or 0.0
         keep_out = float(diameters.max() + spec.margin_m)
         a_brake = spec.braking_fraction * 2.0 * capacity / float(np.max(mass))
-        activation = _activation(spec, context.key, keep_out, period, a_brake)
+        hold = 2.0 * capacity / float(np.min(mass)) * period ** 2  # the largest (w_i + w_j)·T²
+        activation = _activation(spec, context.key, keep_out, period, a_brake, hold)
         return cls(mass_kg=np.broadcast_to(mass, (context.n,)), capacity_N=float(capacity), diameters_m=diameters,
                    margin_m=spec.margin_m, alpha=spec.alpha, braking_fraction=spec.braking_fraction,
                    activation_m=activation, period_s=period,
@@ -365,7 +366,8 @@ class SafetyFilter(Shaper):
         if self.activation_m is not None:
             return self.activation_m
         return activation_distance(self.keep_out_max_m, 2.0 * float(np.max(np.linalg.norm(v, axis=-1))),
-                                   self.period_s, self.braking * 2.0 * float(np.min(self.w)))
+                                   self.period_s, self.braking * 2.0 * float(np.min(self.w)),
+                                   2.0 * float(np.max(self.w)) * self.period_s ** 2)
 
     @staticmethod
     def _qp(idx, li, lj, k, store: SafetyFilterMemory) -> _PairQP:
@@ -466,15 +468,17 @@ def _pulse_quantum(actuator, mass_kg: np.ndarray) -> np.ndarray | None:
     return float(np.linalg.norm(per_axis)) / mass_kg
 
 
-def activation_distance(keep_out_m: float, speed_m_s: float, period_s: float, a_brake_m_s2: float) -> float:
-    """keep-out + v T + v²/(2 a_b) (m): beyond it a pair closing at v has h_b > 0 (at least
-    ``ACTIVATION_RADII`` keep-out radii)."""
-    braking = keep_out_m + speed_m_s * period_s + speed_m_s ** 2 / (2.0 * a_brake_m_s2)
+def activation_distance(keep_out_m: float, speed_m_s: float, period_s: float, a_brake_m_s2: float,
+                        hold_m: float = 0.0) -> float:
+    """keep-out + v T + ``hold_m`` + v²/(2 a_b) (m), ``hold_m`` the largest (w_i + w_j)·T² of the
+    gap's tightening: beyond it a pair closing at v has h_b > 0 (at least ``ACTIVATION_RADII``
+    keep-out radii)."""
+    braking = keep_out_m + speed_m_s * period_s + hold_m + speed_m_s ** 2 / (2.0 * a_brake_m_s2)
     return float(max(ACTIVATION_RADII * keep_out_m, braking))
 
 
 def _activation(spec: SafetyFilterSpec, key: str, keep_out_m: float, period_s: float,
-                a_brake: float) -> float | None:
+                a_brake: float, hold_m: float) -> float | None:
     """The activation distance (m): given, or :func:`activation_distance` at
     ``max_relative_speed_m_s``; None (adaptive, each sample) when neither is given."""
     if spec.activation_distance_m is not None:
@@ -487,5 +491,5 @@ def _activation(spec: SafetyFilterSpec, key: str, keep_out_m: float, period_s: f
         return float(spec.activation_distance_m)
     if spec.max_relative_speed_m_s is None:
         return None
-    return activation_distance(keep_out_m, spec.max_relative_speed_m_s, period_s, a_brake)
+    return activation_distance(keep_out_m, spec.max_relative_speed_m_s, period_s, a_brake, hold_m)
 
