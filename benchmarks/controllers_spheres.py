@@ -32,6 +32,7 @@ import numpy as np
 
 import satform
 from satform.components.registry import type_names
+from satform.metrics import position_settling_time
 from satform.scenario.loader import scenario_text, validate_scenario
 
 CONTACT_M = 0.22  # two SPHERES (0.22 m diameter) touch at this centre distance
@@ -61,17 +62,6 @@ def variants(duration_s: float | None, mpc_mode: str) -> dict[str, dict | str]:
     return rows
 
 
-def settling_time(ds, tol_m: float) -> float | None:
-    """The first time from which every satellite stays within tol_m of its target (s)."""
-    err = np.linalg.norm(ds.position.values - ds.target_position.values[None], axis=-1).max(axis=-1)  # (T,)
-    outside = np.flatnonzero(err > tol_m)
-    if outside.size == 0:
-        return float(ds.time.values[0])
-    if outside[-1] == err.size - 1:
-        return None
-    return float(ds.time.values[outside[-1] + 1])
-
-
 def closest_distance(ds) -> np.ndarray:
     """(T,) the smallest centre distance over all pairs (m)."""
     p = ds.position.values
@@ -86,7 +76,9 @@ def run_row(data: dict, tol_m: float) -> tuple[dict, object]:
         res = satform.simulate(validate_scenario(data, "controllers_spheres"))
     m = res.summary["metrics"]
     dv = np.asarray(m["delta_v_m_s"], dtype=float)
-    row = {"closest_m": m["min_pairwise_distance_m"], "settling_s": settling_time(res.dataset, tol_m),
+    ds = res.dataset
+    settling = position_settling_time(ds.time.values, ds.position.values, ds.target_position.values, tol_m)
+    row = {"closest_m": m["min_pairwise_distance_m"], "settling_s": settling,
            "dv_max_m_s": float(dv.max()), "dv_total_m_s": float(dv.sum()), "wall_s": res.summary["wall_time_s"],
            "final_error_m": m["final_position_error_m"],
            "solve_p50_ms": m.get("mpc_solve_time_p50_ms"), "solve_p99_ms": m.get("mpc_solve_time_p99_ms"),

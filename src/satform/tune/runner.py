@@ -143,16 +143,19 @@ def make_inputs(scenario: str | Path, params: Sequence[str], objectives: Sequenc
 
 
 def _key_lookup(dump: dict) -> Callable[[str], object]:
-    """``lookup("controller.k_q")`` in a validated scenario's dump (list entries from 1); KeyError if absent."""
+    """``lookup("controller.k_q")`` in a validated scenario's dump (list entries from 1, as
+    ``--set``); KeyError if absent."""
+    from types import SimpleNamespace
+
+    from ..campaign import _lookup
+
     def lookup(dotted: str):
-        node = dump
-        for part in dotted.split("."):
-            if isinstance(node, list) and part.isdigit() and 1 <= int(part) <= len(node):
-                node = node[int(part) - 1]
-            elif isinstance(node, dict) and part in node:
-                node = node[part]
-            else:
-                raise KeyError(dotted)
+        try:
+            found, node = _lookup(dump, SimpleNamespace(path=dotted.split("."), key=dotted))
+        except CampaignError:
+            found = False  # an entry number out of range, or a value where a table is named
+        if not found:
+            raise KeyError(dotted)
         if node is None:
             raise ExpressionError(f"{dotted!r}: the scenario leaves this key unset (it is computed when the run is "
                                   "built); set it, or write the constraint over the keys it is computed from")
