@@ -235,6 +235,7 @@ def test_bad_inputs_are_refused_before_anything_is_written(tmp_path):
         (dict(objectives=[]), "one or two objectives"),
         (dict(objectives=["a", "b", "c"]), "one or two objectives"),
         (dict(statistic="p200"), "--statistic"),
+        (dict(statistic="max"), "with --seeds 1"),
         (dict(sampler="grid"), "--sampler"),
         (dict(budget=0), "--budget"),
         (dict(overrides=SHORT + ["controller.k_q=5"]), "also given with --set"),

@@ -130,6 +130,9 @@ def make_inputs(scenario: str | Path, params: Sequence[str], objectives: Sequenc
     if seeds < 1:
         raise TuneError(f"--seeds: at least 1 run per trial, got {seeds}")
     _parse_statistic(statistic)
+    if seeds == 1 and statistic != "mean":
+        raise TuneError(f"--statistic {statistic}: with --seeds 1 a trial has one run, whose value every statistic "
+                        "is; give --seeds K > 1")
     sampler = sampler or ("tpe" if len(objs) == 1 else "nsga2")
     if sampler not in ("tpe", "nsga2", "random"):
         raise TuneError(f"--sampler {sampler!r}: use tpe, nsga2 or random")
