@@ -203,12 +203,12 @@ def prepare(inputs: TuneInputs, trial) -> Prepared:
         return prepared
     prepared.specs = list(plan.specs)
     prepared.keys = _key_lookup(plan.specs[0].scenario.model_dump(mode="json"))
-    key_only = [c for c in inputs.constraints if _is_key_only(c, prepared.keys)]
-    broken = [c.text for c in key_only if c.violation({}, prepared.keys) > 0]
+    before = {c.text: _or(c.violation({}, prepared.keys), math.inf)  # non-finite: violated
+              for c in inputs.constraints if _is_key_only(c, prepared.keys)}
+    broken = [text for text, v in before.items() if v > 0]
     if broken:
         prepared.infeasible = "constraint violated before running: " + "; ".join(broken)
-        prepared.violations = [c.violation({}, prepared.keys) if c in key_only else math.inf
-                               for c in inputs.constraints]
+        prepared.violations = [before.get(c.text, math.inf) for c in inputs.constraints]
     return prepared
 
 
