@@ -54,7 +54,6 @@ def tune_command(
     from .tune import TuneError, run_tune
     from .tune.expressions import ExpressionError
     from .tune.outputs import describe_best
-    from .tune.runner import make_inputs
     signal.signal(signal.SIGTERM, _interrupt)  # a `kill` ends it like Ctrl-C: workers stopped, resume hint
     bar = _progress_bar(console, "tune", "trials")
     with bar:
@@ -72,8 +71,7 @@ def tune_command(
                           markup=False, highlight=False)
             console.print(shlex.join(["satform", *sys.argv[1:]]), markup=False, highlight=False, soft_wrap=True)
             raise typer.Exit(130)
-    inputs = make_inputs(name, param, objective, constraint, seeds=seeds, statistic=statistic, overrides=set_,
-                         dispersions=disperse, sampler=sampler, seed=seed)
+    inputs = result.inputs
     if result.trials_resumed:
         console.print(f"resumed: {result.trials_resumed} trials were already done, {result.trials_run} run now"
                       + (f" ({result.interrupted_requeued} interrupted ones asked again)"

@@ -444,6 +444,7 @@ class TuneResult:
     interrupted_requeued: int
     wall_time_s: float
     files: list[Path] = field(default_factory=list)
+    inputs: TuneInputs | None = None  # the parsed options (for describing the result)
 
 
 def _search(study, inputs: TuneInputs, budget: int, pool, progress, on_trial) -> int:
@@ -556,7 +557,7 @@ def run_tune(scenario: str | Path, *, params: Sequence[str], objectives: Sequenc
         pool.close(finished)
     table, best, files = write_outputs(out, study, inputs, base, partial=False,
                                        wall_s=time.perf_counter() - start, run_now=run_now, resumed=resumed)
-    return TuneResult(out, table, best, run_now, resumed, requeued, time.perf_counter() - start, files)
+    return TuneResult(out, table, best, run_now, resumed, requeued, time.perf_counter() - start, files, inputs)
 
 
 def _forget(out: Path) -> None:
