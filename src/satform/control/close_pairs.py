@@ -10,16 +10,22 @@ query (``scipy.spatial.cKDTree``), and no tree is built at every control cycle.
 The method is the cell list of molecular dynamics (Allen & Tildesley 1987, §5.3.2; see
 docs/references.md). The pairs come back in lexicographic order (i < j, sorted by i then j), the order in which the
 collision-avoidance forces are summed, so the forces do not depend on the search structure.
+
+From one control cycle to the next the satellites move a few centimetres, so the grid need not be
+rebuilt at every cycle: :class:`NeighbourList` keeps the pairs within r + skin (a Verlet list,
+Allen & Tildesley §5.3.1) and filters them at each call until some point has moved skin/2 — the
+same pairs, and the same nearest pair, as a new grid search would give.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
 
-__all__ = ["close_pairs", "nearest_pair"]
+__all__ = ["NeighbourList", "close_pairs", "nearest_pair"]
 
 #: Cells per axis beyond which the flat cell index could overflow int64 (the caller falls back).
 _MAX_CELLS = 2 ** 20
@@ -223,3 +229,94 @@ def nearest_pair(x: np.ndarray, r: float) -> tuple[float, int, int]:
     dist = np.linalg.norm(x[i] - x[j], axis=-1)
     k = int(np.flatnonzero(dist == dist.min())[0])  # the pairs are in lexicographic order
     return float(dist[k]), int(i[k]), int(j[k])
+
+
+# --------------------------------------------------------------------------- Verlet lists
+@njit(cache=True)
+def _max_displacement(x, anchor):
+    """The largest |x_p − anchor_p| over the points (m); NaN where a point is not finite."""
+    worst = 0.0
+    for p in range(x.shape[0]):
+        d0, d1, d2 = x[p, 0] - anchor[p, 0], x[p, 1] - anchor[p, 1], x[p, 2] - anchor[p, 2]
+        d2s = d0 * d0 + d1 * d1 + d2 * d2
+        if not d2s <= worst:  # larger, or NaN (which then stays)
+            worst = d2s
+            if math.isnan(d2s):
+                return math.nan
+    return math.sqrt(worst)
+
+
+@njit(cache=True)
+def _filter_pairs(x, first, second, r2):
+    """The candidate pairs (lexicographic) within √r2 as a boolean mask, and the index of the
+    closest candidate (the first on a tie; −1 when there are none) with its distance (m),
+    computed as numpy's ``linalg.norm`` computes it."""
+    keep = np.empty(first.shape[0], dtype=np.bool_)
+    best, best_d = -1, np.inf
+    for k in range(first.shape[0]):
+        a, b = first[k], second[k]
+        d0, d1, d2 = x[a, 0] - x[b, 0], x[a, 1] - x[b, 1], x[a, 2] - x[b, 2]
+        d2s = d0 * d0 + d1 * d1 + d2 * d2
+        keep[k] = d2s <= r2
+        d = math.sqrt(d2s)
+        if d < best_d:
+            best, best_d = k, d
+    return keep, best, best_d
+
+
+@dataclass
+class NeighbourList:
+    """A Verlet list of one set of moving points: the pairs within ``r + skin`` of the points
+    where it was built, reused while every point stays within ``skin / 2`` of its place then.
+
+    A pair now within r was then within r + 2·(largest displacement) < r + skin, so it is in
+    the list: :meth:`pairs` gives exactly the pairs :func:`close_pairs` would (lexicographic),
+    and the nearest pair whenever the closest listed pair is closer than
+    r + skin − 2·(largest displacement) (no unlisted pair can be). The list is rebuilt — one
+    :func:`close_pairs` at r + skin — when a point has moved too far, the radius or the number
+    of points changed, or the nearest pair cannot be certified. ``skin_fraction``: skin / r.
+    """
+
+    skin_fraction: float = 0.5
+    radius: float = math.nan
+    anchor: np.ndarray | None = None
+    first: np.ndarray | None = None
+    second: np.ndarray | None = None
+    rebuilds: int = 0
+    calls: int = 0
+
+    def pairs(self, x: np.ndarray, r: float) -> tuple[np.ndarray, np.ndarray, tuple[float, int, int] | None]:
+        """Pairs of x (N, 3) (finite) within r (m), lexicographic, and the nearest pair
+        (distance, i, j) — None where no listed pair is certainly the nearest."""
+        self.calls += 1
+        skin = self.skin_fraction * r
+        moved = self._moved(x, r)
+        if moved is None or 2.0 * moved >= skin * (1.0 - 1e-9):
+            self._build(x, r, skin)
+            moved = 0.0
+        i, j, nearest = self._listed(x, r, r + skin - 2.0 * moved)
+        if nearest is None and moved > 0.0:  # a list built here certifies more
+            self._build(x, r, skin)
+            i, j, nearest = self._listed(x, r, r + skin)
+        return i, j, nearest
+
+    def _listed(self, x: np.ndarray, r: float, certified: float):
+        """The listed pairs within r, and the closest listed pair where it is closer than
+        ``certified`` (m: no unlisted pair is) or some pair lies within r."""
+        keep, best, best_d = _filter_pairs(x, self.first, self.second, r * r)
+        i, j = self.first[keep], self.second[keep]
+        if best >= 0 and (len(i) > 0 or best_d < certified * (1.0 - 1e-9)):
+            return i, j, (float(best_d), int(self.first[best]), int(self.second[best]))
+        return i, j, None
+
+    def _moved(self, x: np.ndarray, r: float) -> float | None:
+        """The largest displacement since the build (m), or None where the list does not apply."""
+        if self.anchor is None or self.anchor.shape != x.shape or r != self.radius:
+            return None
+        moved = _max_displacement(x, self.anchor)
+        return moved if math.isfinite(moved) else None
+
+    def _build(self, x: np.ndarray, r: float, skin: float) -> None:
+        self.first, self.second = close_pairs(x, r + skin)
+        self.anchor, self.radius = np.array(x, dtype=float), float(r)
+        self.rebuilds += 1

@@ -64,6 +64,8 @@ Frames and units: positions (m) and velocities (m/s) in the reference frame O, a
 
 from __future__ import annotations
 
+import functools
+
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
@@ -341,16 +343,21 @@ def _kdtree_pairs(s: np.ndarray, radius: float):
     return np.concatenate(firsts), np.concatenate(seconds), nearest
 
 
-def _grid_pairs(s: np.ndarray, radius: float):
-    """:func:`_kdtree_pairs` from a grid of cells (:mod:`satform.control.close_pairs`)."""
-    from .close_pairs import close_pairs, nearest_pair
+def _grid_pairs(s: np.ndarray, radius: float, lists: dict | None = None):
+    """:func:`_kdtree_pairs` from a grid of cells (:mod:`satform.control.close_pairs`), or from
+    the Verlet lists in ``lists`` (batch element → NeighbourList, filled here) where given."""
+    from .close_pairs import NeighbourList, close_pairs, nearest_pair
     m, n, _ = s.shape
     firsts, seconds, nearest = [], [], []
     for b in range(m):
-        i, j = close_pairs(s[b], radius)
+        if lists is not None and np.isfinite(s[b]).all():
+            i, j, best = lists.setdefault(b, NeighbourList()).pairs(s[b], radius)
+        else:
+            i, j = close_pairs(s[b], radius)
+            best = _nearest_of_pairs(s[b], np.stack([i, j], axis=-1)) if len(i) else None
         firsts.append(i + b * n)
         seconds.append(j + b * n)
-        nearest.append(_nearest_of_pairs(s[b], np.stack([i, j], axis=-1)) if len(i)
+        nearest.append(best if best is not None
                        else nearest_pair(s[b], 2.0 * radius))  # none within the radius: search from twice it
     return np.concatenate(firsts), np.concatenate(seconds), nearest
 
@@ -386,6 +393,21 @@ def _rotate_in_body(force: np.ndarray, attitudes: np.ndarray, rotation: np.ndarr
     f_body = np.einsum("...ji,...j->...i", r_bo, force)
     f_rot = np.einsum("ij,...j->...i", rotation, f_body)
     return np.einsum("...ij,...j->...i", r_bo, f_rot)
+
+
+def _rotated_in_body(force: np.ndarray, attitudes: np.ndarray, rotation: np.ndarray) -> np.ndarray:
+    """:func:`_rotate_in_body`; by compiled rows, shared among threads, in a large swarm
+    (:mod:`satform.control.swarm_laws`: to round-off, as numpy's einsum orders its sums by the
+    arrays' sizes), whatever the pair search."""
+    from .swarm_laws import use_compiled
+    from .tracking_kernel import rotate_in_body_rows, rows
+    if force.shape[-2] <= DENSE_MAX_N or not use_compiled(force.shape[-2], "rotated-LOS turn", rotate_in_body_rows):
+        return _rotate_in_body(force, attitudes, rotation)
+    from ..sim.threads import over_satellites
+    f, q = rows(force, force.shape), rows(attitudes, attitudes.shape)
+    out = np.empty_like(f)
+    over_satellites(rotate_in_body_rows, len(f), f, q, np.ascontiguousarray(rotation, dtype=float), out)
+    return out.reshape(force.shape)
 
 
 def _choose_method(method: str, n: int, p: CollisionAvoidance) -> str:
@@ -427,6 +449,7 @@ def collision_forces(
     *,
     method: str = "auto",
     degraded: np.ndarray | None = None,
+    neighbour_lists: dict | None = None,
 ) -> CollisionForces:
     """Collision-avoidance force on every satellite (seed A eqs. 42–48).
 
@@ -451,6 +474,10 @@ def collision_forces(
         Satellites that cannot be relied on to manoeuvre (a declared actuator failure): a
         healthy satellite paired with one applies twice its pair force (the whole avoidance the
         reciprocal law splits between the two); the degraded one still applies its own.
+    neighbour_lists : dict, optional
+        The grid's Verlet lists (:class:`satform.control.close_pairs.NeighbourList`, one per
+        batch element, created here) kept by the caller from one call to the next, so the grid
+        is rebuilt only when a satellite has moved far enough; the same pairs and forces.
 
     Returns
     -------
@@ -472,11 +499,11 @@ def collision_forces(
     if chosen == "dense":
         force, (dmin, pi, pj), inside = _dense(s3, v3, params, dg)
     else:
-        search = _kdtree_pairs if chosen == "kdtree" else _grid_pairs
+        search = _kdtree_pairs if chosen == "kdtree" else functools.partial(_grid_pairs, lists=neighbour_lists)
         force, (dmin, pi, pj), inside = _sparse(s3, v3, params, dg, search)
     force = force.reshape(s.shape)
     if q is not None:
-        force = _rotate_in_body(force, q, params.rotation_matrix)
+        force = _rotated_in_body(force, q, params.rotation_matrix)
     pair = np.sort(np.stack([pi, pj], axis=-1).astype(np.int64), axis=-1)
     return CollisionForces(
         force, dmin.reshape(lead), pair.reshape(lead + (2,)), inside.reshape(lead)

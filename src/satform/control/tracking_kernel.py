@@ -46,6 +46,20 @@ def mtv(M, v, out):
         out[r] = M[0, r] * v[0] + M[1, r] * v[1] + M[2, r] * v[2]
 
 
+@njit(cache=True, nogil=True)
+def rotate_in_body_rows(force, attitude, rotation, out, r0, r1):
+    """f ↦ R(q) M R(q)ᵀ f (a frame-axes vector turned by M (3, 3) in body axes: seed A eqs.
+    45–46) for rows r0 … r1 − 1 of force (R, 3) and attitude (R, 4) into out (R, 3); mirrors
+    collision._rotate_in_body. No GIL."""
+    R, body, turned = np.empty((3, 3)), np.empty(3), np.empty(3)
+    for r in range(r0, r1):
+        q = attitude[r]
+        quat_matrix(q[0], q[1], q[2], q[3], R)
+        mtv(R, force[r], body)
+        mv(rotation, body, turned)
+        mv(R, turned, out[r])
+
+
 @njit(cache=True)
 def cross3(a, b, out):
     """a × b into out (3,); mirrors attitude.cross."""
@@ -70,9 +84,14 @@ def quat_product(p, q, out):
 def error_quaternion(q, qd, out):
     """q* ⊗ q^d with its scalar part ≥ 0 into out (4,) (seed A eq. 14); mirrors
     control.tracking.error_quaternion."""
-    conj = np.empty(4)
-    conj[0], conj[1], conj[2], conj[3] = -q[0], -q[1], -q[2], q[3]
-    quat_product(conj, qd, out)
+    p0, p1, p2, p3 = -q[0], -q[1], -q[2], q[3]  # q*, then quat_product's arithmetic (no scratch)
+    c0 = p1 * qd[2] - p2 * qd[1]
+    c1 = p2 * qd[0] - p0 * qd[2]
+    c2 = p0 * qd[1] - p1 * qd[0]
+    out[0] = p3 * qd[0] + qd[3] * p0 + c0
+    out[1] = p3 * qd[1] + qd[3] * p1 + c1
+    out[2] = p3 * qd[2] + qd[3] * p2 + c2
+    out[3] = p3 * qd[3] - (p0 * qd[0] + p1 * qd[1] + p2 * qd[2])
     if out[3] < 0.0:
         for j in range(4):
             out[j] = -out[j]
@@ -82,6 +101,14 @@ def error_quaternion(q, qd, out):
 def rotate_conj(q, v, out):
     """R(q)ᵀ v into out (3,): attitude.quat_rotate of q's conjugate."""
     _rotate(-q[0], -q[1], -q[2], q[3], v[0], v[1], v[2], out)
+
+
+@njit(cache=True, nogil=True)
+def rotate_conj_rows(attitude, v, out, r0, r1):
+    """R(q)ᵀ v for rows r0 … r1 − 1 of attitude (R, 4) and v (R, 3) into out (R, 3): a
+    frame-axes vector in body axes (attitude.quat_rotate of the conjugate, to the bit). No GIL."""
+    for r in range(r0, r1):
+        rotate_conj(attitude[r], v[r], out[r])
 
 
 @njit(cache=True)
@@ -136,20 +163,21 @@ def tracking_torque(J, w_dot_d, w, w_d, q, q_d, k_q, K_omega, qe, R_e, w_dB, wd_
 
 
 # --------------------------------------------------------------------------- whole swarms
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def tracking_commands(n, position, velocity, attitude, angular_velocity, desired_position, desired_velocity,
                       desired_attitude, desired_rate, acceleration, rate_dot, mass, J, K_r, K_v, K_omega, k_q, cap,
-                      natural, cancel_rates, rotating, w_frame, force, torque):
+                      natural, cancel_rates, rotating, w_frame, force, torque, r0, r1):
     """Seed A eq. 13 for R = M·n satellites at once (rows of (R, ·) arrays, satellite r % n):
     VSTracking.command's force (N, reference frame; minus m times the design model's
     ``natural`` acceleration (R, 3), zeros when it is not cancelled) and torque (N·m, body axes)
     into ``force``, ``torque`` (R, 3). The torque acts on rates relative to the frame, or with
     ``cancel_rates`` on inertial rates with the frame's rate fed forward. mass (n,), J, K_r,
-    K_v, K_omega (n, 3, 3), k_q (n,), cap (m; inf: none); w_frame (3,) where ``rotating``."""
+    K_v, K_omega (n, 3, 3), k_q (n,), cap (m; inf: none); w_frame (3,) where ``rotating``. Rows
+    r0 … r1 − 1 only, without the GIL (:func:`satform.sim.threads.over_satellites`)."""
     e, t1, t2, f = np.empty(3), np.empty(3), np.empty(3), np.empty(3)
     qe, R_e, w_dB, wd_B, h = np.empty(4), np.empty((3, 3)), np.empty(3), np.empty(3), np.empty(3)
     w, w_d, w_dot_d, frame_D, tau = np.empty(3), np.empty(3), np.empty(3), np.empty(3), np.empty(3)
-    for r in range(position.shape[0]):
+    for r in range(r0, r1):
         i = r % n
         tracking_force(position[r], velocity[r], desired_position[r], desired_velocity[r], acceleration[r], mass[i],
                        K_r[i], K_v[i], cap, e, t1, t2, f)
@@ -180,24 +208,41 @@ def formation_errors(n, position, velocity, attitude, angular_velocity, desired_
     (q^d_i's sign aligned) + ‖ω_BO,i − R(q_e) ω^d_i‖² (the desired rate in body axes, as the
     guidance compares them); mirrors virtual_structure.formation_error with
     guidance.desired_rate_in_body."""
-    qe, R_e, w_rel, w_dB = np.empty(4), np.empty((3, 3)), np.empty(3), np.empty(3)
+    terms = np.empty(position.shape[0])
+    formation_error_terms(position, velocity, attitude, angular_velocity, desired_position, desired_velocity,
+                          desired_attitude, desired_rate, rotating, w_frame, terms, 0, position.shape[0])
+    sum_formations(n, terms, E)
+
+
+@njit(cache=True)
+def sum_formations(n, terms, E):
+    """E[m] = Σ of the terms (M·n,) of formation m, in row order."""
     for m in range(E.shape[0]):
         total = 0.0
         for r in range(m * n, (m + 1) * n):
-            q, q_d = attitude[r], desired_attitude[r]
-            relative_rate(q, angular_velocity[r], rotating, w_frame, w_rel)
-            error_quaternion(q, q_d, qe)
-            quat_matrix(qe[0], qe[1], qe[2], qe[3], R_e)
-            mv(R_e, desired_rate[r], w_dB)
-            dot = q[0] * q_d[0] + q[1] * q_d[1] + q[2] * q_d[2] + q[3] * q_d[3]
-            sign = -1.0 if dot < 0.0 else 1.0
-            eq = 0.0
-            for j in range(4):
-                d = q[j] - sign * q_d[j]
-                eq += d * d
-            total += sq_distance(position[r], desired_position[r]) + sq_distance(velocity[r], desired_velocity[r]) + eq + \
-                sq_distance(w_rel, w_dB)
+            total += terms[r]
         E[m] = total
+
+
+@njit(cache=True, nogil=True)
+def formation_error_terms(position, velocity, attitude, angular_velocity, desired_position, desired_velocity,
+                          desired_attitude, desired_rate, rotating, w_frame, terms, r0, r1):
+    """Each row's term of :func:`formation_errors` into ``terms`` (rows r0 … r1 − 1; no GIL)."""
+    qe, R_e, w_rel, w_dB = np.empty(4), np.empty((3, 3)), np.empty(3), np.empty(3)
+    for r in range(r0, r1):
+        q, q_d = attitude[r], desired_attitude[r]
+        relative_rate(q, angular_velocity[r], rotating, w_frame, w_rel)
+        error_quaternion(q, q_d, qe)
+        quat_matrix(qe[0], qe[1], qe[2], qe[3], R_e)
+        mv(R_e, desired_rate[r], w_dB)
+        dot = q[0] * q_d[0] + q[1] * q_d[1] + q[2] * q_d[2] + q[3] * q_d[3]
+        sign = -1.0 if dot < 0.0 else 1.0
+        eq = 0.0
+        for j in range(4):
+            d = q[j] - sign * q_d[j]
+            eq += d * d
+        terms[r] = sq_distance(position[r], desired_position[r]) + sq_distance(velocity[r], desired_velocity[r]) + \
+            eq + sq_distance(w_rel, w_dB)
 
 
 @njit(cache=True)

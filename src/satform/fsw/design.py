@@ -10,8 +10,8 @@ and names the perturbations the flight software models too.
 
 from __future__ import annotations
 
-
 from dataclasses import dataclass, replace
+from functools import cached_property
 
 import numpy as np
 from pydantic import Field
@@ -74,8 +74,24 @@ class DesignModel:
         return bool(self.model.forces) or self.model.frame.rotating
 
     def natural_acceleration(self, t: float, nav: PlantState) -> np.ndarray:
-        """The acceleration the model predicts with no applied force (m/s², reference frame)."""
+        """The acceleration the model predicts with no applied force (m/s², reference frame);
+        compiled for a large swarm (:mod:`satform.control.swarm_laws`) where the model has a
+        plant form (:class:`satform.sim.plant_kernel.PlantConstants`)."""
+        constants = self._plant_constants
+        if constants is not None:
+            from ..control import swarm_laws
+            from ..sim.plant_kernel import natural_accelerations
+            if swarm_laws.use_compiled(nav.position.shape[-2], "design model's feed-forward", natural_accelerations):
+                return constants.natural_acceleration(nav.position, nav.velocity)
         return self.model.natural_acceleration(t, nav)
+
+    @cached_property
+    def _plant_constants(self):
+        """The model's frame and forces for the compiled feed-forward, or None where it has none."""
+        from ..sim.plant_kernel import PlantConstants
+        if type(self.model) is not Plant or PlantConstants.refuses(self.model) is not None:
+            return None
+        return PlantConstants.of(self.model)
 
     def relative_rate(self, nav: PlantState, q: np.ndarray, t: float | None = None) -> np.ndarray:
         """ω_BO at t, the body rate relative to the reference frame (body axes), from the inertial

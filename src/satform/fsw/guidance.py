@@ -33,7 +33,8 @@ from ..components.registry import Component, FigureSpec, Var, register
 from ..components.spec import Gain, Quat, ScenarioWarning, Strict, Vec3, as_matrix, check_gain, unit_quaternion
 from ..control.tracking import error_quaternion
 from ..control import swarm_laws
-from ..control.tracking_kernel import formation_errors, rows
+from ..control.tracking_kernel import formation_error_terms, rows, sum_formations
+from ..sim.threads import over_satellites
 from ..control.virtual_structure import (
     VS_STATE_SIZE,
     FormationGeometry,
@@ -250,17 +251,19 @@ class VirtualStructureGuidance(Guidance):
         """E (seed A eqs. 15–17) of the navigation state against the desired states, (…); the
         compiled law for a large swarm (:mod:`satform.control.swarm_laws`)."""
         shape = nav.position.shape
-        if not swarm_laws.use_compiled(shape[-2], "formation error", formation_errors):
+        if not swarm_laws.use_compiled(shape[-2], "formation error", formation_error_terms):
             return formation_error(nav.position, nav.velocity, q, self.design.relative_rate(nav, q, t),
                                    desired._replace(angular_velocity=desired_rate_in_body(q, desired)))
         w_frame = self.design.frame_rate_at(t)
         q_shape = shape[:-1] + (4,)
         E = np.empty(int(np.prod(shape[:-2])))
-        formation_errors(shape[-2], rows(nav.position, shape), rows(nav.velocity, shape), rows(q, q_shape),
-                         rows(nav.angular_velocity, shape), rows(desired.position, shape),
-                         rows(desired.velocity, shape), rows(desired.attitude, q_shape),
-                         rows(desired.angular_velocity, shape), w_frame is not None,
-                         np.zeros(3) if w_frame is None else np.asarray(w_frame, dtype=float), E)
+        terms = np.empty(E.size * shape[-2])
+        over_satellites(formation_error_terms, terms.size, rows(nav.position, shape), rows(nav.velocity, shape),
+                        rows(q, q_shape), rows(nav.angular_velocity, shape), rows(desired.position, shape),
+                        rows(desired.velocity, shape), rows(desired.attitude, q_shape),
+                        rows(desired.angular_velocity, shape), w_frame is not None,
+                        np.zeros(3) if w_frame is None else np.asarray(w_frame, dtype=float), terms)
+        sum_formations(shape[-2], terms, E)
         return E.reshape(shape[:-2])
 
     def advance(self, vs: np.ndarray, reference: Reference, dt: float) -> np.ndarray:

@@ -10,7 +10,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, ClassVar, Literal
 
 import numpy as np
@@ -70,12 +70,14 @@ class CollisionAvoidanceSpec(Strict):
 @dataclass
 class CAMemory:
     """Over every sample: pairs found inside the margin, the smallest centre distance seen (m),
-    its pair (0-based) and time (s)."""
+    its pair (0-based) and time (s); and the pair search's Verlet lists, kept from one sample
+    to the next (a cache: the same pairs as a new search)."""
 
     ca_events: int = 0
     min_distance_m: np.ndarray | float = np.inf
     min_pair: np.ndarray | None = None
     min_distance_time_s: np.ndarray | float = np.nan
+    neighbour_lists: dict = field(default_factory=dict)
 
 
 @register
@@ -122,7 +124,9 @@ class CollisionAvoidanceShaper(Shaper):
     def shape(self, t, nav, command, memory: CAMemory | None, signals):
         q = command.attitude
         degraded = signals.degraded if self.partners_avoid else None
-        ca = collision_forces(nav.position, nav.velocity, q, self.params, degraded=degraded)  # seed A eqs. 42–48
+        lists = None if memory is None else memory.neighbour_lists
+        ca = collision_forces(nav.position, nav.velocity, q, self.params, degraded=degraded,
+                              neighbour_lists=lists)  # seed A eqs. 42–48
         signals.values[self.key] = ca
         track = command.reference_force()
         force = self._combine(q, np.zeros_like(ca.force) if track is None else track, ca.force)

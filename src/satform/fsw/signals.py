@@ -66,7 +66,7 @@ class Command:
     def body_force(self) -> np.ndarray | None:
         """The force in body axes (N)."""
         if self.force_body is None and self.force_ref is not None:
-            self.force_body = quat_rotate(quat_conjugate(self.attitude), self.force_ref)
+            self.force_body = _in_body_axes(self.attitude, self.force_ref)
         return self.force_body
 
     def reference_force(self) -> np.ndarray | None:
@@ -84,6 +84,20 @@ class Command:
 
     def with_torque(self, torque: np.ndarray) -> "Command":
         return Command(self.force_ref, torque, self.attitude, self.force_body, self.extras)
+
+
+def _in_body_axes(q: np.ndarray, force: np.ndarray) -> np.ndarray:
+    """R(q)ᵀ f (…, N, 3): compiled for a large swarm (:mod:`satform.control.swarm_laws`), the
+    same numbers."""
+    from ..control import swarm_laws
+    from ..control.tracking_kernel import rotate_conj_rows, rows
+    force = np.asarray(force, dtype=float)
+    if force.ndim < 2 or not swarm_laws.use_compiled(force.shape[-2], "body-axes rotation", rotate_conj_rows):
+        return quat_rotate(quat_conjugate(q), force)
+    from ..sim.threads import over_satellites
+    f, out = rows(force, force.shape), np.empty(force.shape)
+    over_satellites(rotate_conj_rows, len(f), rows(q, force.shape[:-1] + (4,)), f, out.reshape(-1, 3))
+    return out
 
 
 @dataclass

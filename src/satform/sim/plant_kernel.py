@@ -32,6 +32,7 @@ from numba import njit
 from . import kernels
 from .environment_kernels import drop_stale_numba_cache
 from .kernels import attitude_kinematics, normalize_attitude
+from .threads import over_satellites
 
 __all__ = ["KERNEL", "PlantStepper", "advance_pieces"]
 
@@ -106,7 +107,7 @@ def _rotate(q0, q1, q2, qw, v0, v1, v2, out):
     out[2] = v2 + qw * t2 + (q0 * t1 - q1 * t0)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _derivative(y, A, mass, J, Jinv, rotating, w_frame, origin, has_origin, kinds, mus, g0s,
                 force, force_is_body, tau, dy, scratch):
     """dy/dt of one satellite's state y = [r (3), v (3), attitude (A), ω (3)] with a held force
@@ -162,21 +163,22 @@ def _derivative(y, A, mass, J, Jinv, rotating, w_frame, origin, has_origin, kind
     attitude_kinematics(y, ia, A, b0, b1, b2, dy)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def advance_pieces(x, N, A, mass, J, Jinv, rotating, w_frame, origin, has_origin, kinds, mus,
-                   piece_h, piece_out, forces, force_is_body, torques):
-    """Advance every satellite of x (B, n) in place over the pieces (P,) — RK4 steps of length
-    ``piece_h[p]`` (s) with the held output ``piece_out[p]`` of the tables ``forces`` (M, B, N, 3)
-    (N; body axes where ``force_is_body[m]``, else frame axes) and ``torques`` (M, B, N, 3) (N·m,
-    body axes) — normalizing after each, as engine._run_rk4 does. mass (N,), J, Jinv (N, 3, 3)."""
+                   piece_h, piece_out, forces, force_is_body, torques, i0, i1):
+    """Advance satellites i0 … i1 − 1 of every run of x (B, n) in place over the pieces (P,) —
+    RK4 steps of length ``piece_h[p]`` (s) with the held output ``piece_out[p]`` of the tables
+    ``forces`` (M, B, N, 3) (N; body axes where ``force_is_body[m]``, else frame axes) and
+    ``torques`` (M, B, N, 3) (N·m, body axes) — normalizing after each, as engine._run_rk4 does.
+    mass (N,), J, Jinv (N, 3, 3). Releases the GIL: threads may advance other satellites."""
     m = 9 + A
     y = np.empty(m)
     tmp = np.empty(m)
-    k1, k2, k3, k4 = np.empty(m), np.empty(m), np.empty(m), np.empty(m)
+    ks = np.empty((4, m))
     scratch = np.empty(22)
     g0s = origin_gravities(origin, has_origin, kinds, mus)
     for b in range(x.shape[0]):
-        for i in range(N):
+        for i in range(i0, i1):
             blocks = (3 * i, 3 * N + 3 * i, 6 * N + A * i, (6 + A) * N + 3 * i)
             for j in range(3):
                 y[j] = x[b, blocks[0] + j]
@@ -188,23 +190,18 @@ def advance_pieces(x, N, A, mass, J, Jinv, rotating, w_frame, origin, has_origin
                 h = piece_h[p]
                 o = piece_out[p]
                 f, body, tau = forces[o, b, i], force_is_body[o], torques[o, b, i]
-                _derivative(y, A, mass[i], J[i], Jinv[i], rotating, w_frame, origin, has_origin, kinds, mus,
-                            g0s, f, body, tau, k1, scratch)
                 for j in range(m):
-                    tmp[j] = y[j] + 0.5 * h * k1[j]
-                _derivative(tmp, A, mass[i], J[i], Jinv[i], rotating, w_frame, origin, has_origin, kinds, mus,
-                            g0s, f, body, tau, k2, scratch)
-                for j in range(m):
-                    tmp[j] = y[j] + 0.5 * h * k2[j]
-                _derivative(tmp, A, mass[i], J[i], Jinv[i], rotating, w_frame, origin, has_origin, kinds, mus,
-                            g0s, f, body, tau, k3, scratch)
-                for j in range(m):
-                    tmp[j] = y[j] + h * k3[j]
-                _derivative(tmp, A, mass[i], J[i], Jinv[i], rotating, w_frame, origin, has_origin, kinds, mus,
-                            g0s, f, body, tau, k4, scratch)
+                    tmp[j] = y[j]
+                for s in range(4):  # the stages in a loop: one inlined copy of the derivative
+                    _derivative(tmp, A, mass[i], J[i], Jinv[i], rotating, w_frame, origin, has_origin, kinds, mus,
+                                g0s, f, body, tau, ks[s], scratch)
+                    if s < 3:
+                        c = h if s == 2 else 0.5 * h
+                        for j in range(m):
+                            tmp[j] = y[j] + c * ks[s, j]
                 c = h / 6.0
                 for j in range(m):
-                    y[j] = y[j] + c * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
+                    y[j] = y[j] + c * (ks[0, j] + 2.0 * ks[1, j] + 2.0 * ks[2, j] + ks[3, j])
                 normalize_attitude(y, 6, A)
             for j in range(3):
                 x[b, blocks[0] + j] = y[j]
@@ -212,6 +209,77 @@ def advance_pieces(x, N, A, mass, J, Jinv, rotating, w_frame, origin, has_origin
                 x[b, blocks[3] + j] = y[6 + A + j]
             for j in range(A):
                 x[b, blocks[2] + j] = y[6 + j]
+
+
+@njit(cache=True, nogil=True)
+def natural_accelerations(position, velocity, rotating, w_frame, origin, has_origin, kinds, mus, out, r0, r1):
+    """The acceleration with no applied force (m/s², frame axes) of rows r0 … r1 − 1 of
+    position, velocity (R, 3) into out (R, 3): the force models plus a constant-rate frame's
+    apparent terms; mirrors Plant.natural_acceleration as :func:`_derivative` does. No GIL."""
+    g0s = origin_gravities(origin, has_origin, kinds, mus)
+    p, acc, g = np.empty(3), np.empty(3), np.empty(3)
+    for r in range(r0, r1):
+        p[0], p[1], p[2] = position[r, 0], position[r, 1], position[r, 2]
+        v0, v1, v2 = velocity[r, 0], velocity[r, 1], velocity[r, 2]
+        has_specific = _specific(p, origin, has_origin, kinds, mus, g0s, acc, g)
+        if rotating:
+            w0, w1, w2 = w_frame[0], w_frame[1], w_frame[2]
+            c0, c1, c2 = 2.0 * (w1 * v2 - w2 * v1), 2.0 * (w2 * v0 - w0 * v2), 2.0 * (w0 * v1 - w1 * v0)
+            x0, x1, x2 = w1 * p[2] - w2 * p[1], w2 * p[0] - w0 * p[2], w0 * p[1] - w1 * p[0]
+            e0, e1, e2 = w1 * x2 - w2 * x1, w2 * x0 - w0 * x2, w0 * x1 - w1 * x0
+            if has_specific:
+                acc[0], acc[1], acc[2] = acc[0] - c0 - e0, acc[1] - c1 - e1, acc[2] - c2 - e2
+            else:
+                acc[0], acc[1], acc[2] = -c0 - e0, -c1 - e1, -c2 - e2
+        elif not has_specific:
+            acc[0], acc[1], acc[2] = 0.0, 0.0, 0.0
+        out[r, 0], out[r, 1], out[r, 2] = acc[0], acc[1], acc[2]
+
+
+@dataclass(frozen=True)
+class PlantConstants:
+    """What the compiled plant functions take of a plant's frame and force models."""
+
+    rotating: bool
+    w_frame: np.ndarray  # (3,) rad/s, frame axes (zeros when not rotating)
+    origin: np.ndarray  # (3,) m, the frame's origin from the Earth's centre (zeros when none)
+    has_origin: bool
+    kinds: np.ndarray  # (F,) FORCE_TWO_BODY or FORCE_CW
+    mus: np.ndarray  # (F,) m³/s²
+
+    @classmethod
+    def of(cls, plant) -> "PlantConstants":
+        from ..frames import LVLHFrame
+
+        frame = plant.frame
+        rotating = isinstance(frame, LVLHFrame)
+        origin = frame.origin_from_earth(0.0) if frame.has_earth else None
+        return cls(rotating, np.array(frame.rate, dtype=float) if rotating else np.zeros(3),
+                   np.zeros(3) if origin is None else np.array(origin, dtype=float), origin is not None,
+                   np.array([FORCE_TWO_BODY if f.type_name == "two_body" else FORCE_CW for f in plant.forces],
+                            dtype=np.int64),
+                   np.array([f.mu for f in plant.forces], dtype=float))
+
+    @staticmethod
+    def refuses(plant) -> str | None:
+        """Why the compiled functions cannot stand for this plant's frame and forces (or None)."""
+        from ..components.registry import compiled_forms
+
+        if KERNEL not in frame_plant_forms(plant.frame):
+            return f"reference frame {plant.frame.name!r} {_frame_refusal(plant.frame)}"
+        for c in plant.forces:
+            if KERNEL not in compiled_forms(c):
+                return f"{c.describe() if hasattr(c, 'describe') else type(c).__name__} has no plant form"
+        return None
+
+    def natural_acceleration(self, position: np.ndarray, velocity: np.ndarray) -> np.ndarray:
+        """:func:`natural_accelerations` of (…, 3) arrays, threads sharing the rows."""
+        p = np.ascontiguousarray(position, dtype=float).reshape(-1, 3)
+        v = np.ascontiguousarray(velocity, dtype=float).reshape(-1, 3)
+        out = np.empty_like(p)
+        over_satellites(natural_accelerations, len(p), p, v, self.rotating, self.w_frame, self.origin,
+                        self.has_origin, self.kinds, self.mus, out)
+        return out.reshape(np.shape(position))
 
 
 # --------------------------------------------------------------------------- the Python side
@@ -238,7 +306,6 @@ class PlantStepper:
     """
 
     def __init__(self, model, step_s: float, sample_every: int):
-        from ..frames import LVLHFrame
 
         plant = model.plant
         self.model, self.h, self.sample_every = model, float(step_s), int(sample_every)
@@ -246,15 +313,9 @@ class PlantStepper:
         self.mass = np.ascontiguousarray(plant.mass_kg, dtype=float)
         self.J = np.ascontiguousarray(np.broadcast_to(plant.inertia, (self.N, 3, 3)), dtype=float)
         self.Jinv = np.ascontiguousarray(np.broadcast_to(plant._inertia_inv, (self.N, 3, 3)), dtype=float)
-        frame = plant.frame
-        self.rotating = isinstance(frame, LVLHFrame)
-        self.w_frame = np.array(frame.rate, dtype=float) if self.rotating else np.zeros(3)
-        origin = frame.origin_from_earth(0.0) if frame.has_earth else None
-        self.has_origin = origin is not None
-        self.origin = np.zeros(3) if origin is None else np.array(origin, dtype=float)
-        self.kinds = np.array([FORCE_TWO_BODY if f.type_name == "two_body" else FORCE_CW for f in plant.forces],
-                              dtype=np.int64)
-        self.mus = np.array([f.mu for f in plant.forces], dtype=float)
+        c = PlantConstants.of(plant)
+        self.rotating, self.w_frame, self.origin, self.has_origin = c.rotating, c.w_frame, c.origin, c.has_origin
+        self.kinds, self.mus = c.kinds, c.mus
         self.breakpoints = sorted(set(model.fsw.breakpoints()))
         self._cycle: _Cycle | None = None
         self._announced = False
@@ -272,9 +333,10 @@ class PlantStepper:
             return f"the plant {type(plant).__name__} is not satform's Plant"
         if plant.torques or plant.devices:
             return "environment torques and devices (reaction wheels) have no plant form"
-        if KERNEL not in frame_plant_forms(plant.frame):
-            return f"reference frame {plant.frame.name!r} {_frame_refusal(plant.frame)}"
-        for c in (*plant.forces, fsw.actuator, *fsw.faults):
+        refusal = PlantConstants.refuses(plant)
+        if refusal is not None:
+            return refusal
+        for c in (fsw.actuator, *fsw.faults):
             if KERNEL not in compiled_forms(c):
                 return f"{c.describe() if hasattr(c, 'describe') else type(c).__name__} has no plant form"
         return None
@@ -295,9 +357,9 @@ class PlantStepper:
                 log.info("compiling the numba plant kernel (the first run on this machine does it once; later runs "
                          "load it)…")
                 start = time.perf_counter()
-        advance_pieces(flat, self.N, self.A, self.mass, self.J, self.Jinv, self.rotating, self.w_frame,
-                       self.origin, self.has_origin, self.kinds, self.mus, cycle.piece_h[a:b], cycle.piece_out[a:b],
-                       cycle.forces, cycle.force_is_body, cycle.torques)
+        over_satellites(advance_pieces, self.N, flat, self.N, self.A, self.mass, self.J, self.Jinv, self.rotating,
+                        self.w_frame, self.origin, self.has_origin, self.kinds, self.mus, cycle.piece_h[a:b],
+                        cycle.piece_out[a:b], cycle.forces, cycle.force_is_body, cycle.torques)
         if compiling:
             log.info("compiled the numba plant kernel in %.1f s", time.perf_counter() - start)
         return flat.reshape(x.shape)

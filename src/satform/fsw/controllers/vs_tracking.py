@@ -21,6 +21,7 @@ from ...components.spec import Gain, Strict, as_matrix, check_gain
 from ...control.tracking import tracking_force, tracking_torque
 from ...control import swarm_laws
 from ...control.tracking_kernel import per_satellite_matrix, rows, tracking_commands
+from ...sim.threads import over_satellites
 from ..signals import Command, attitude_quaternion
 from .base import Controller
 
@@ -125,14 +126,14 @@ class VSTracking(Controller):
         q_shape = shape[:-1] + (4,)
         force, torque = np.empty((int(np.prod(shape[:-1])), 3)), np.empty((int(np.prod(shape[:-1])), 3))
         cap = self.max_position_error_m
-        tracking_commands(n, rows(nav.position, shape), rows(nav.velocity, shape), rows(q, q_shape),
-                          rows(nav.angular_velocity, shape), rows(desired.position, shape),
-                          rows(desired.velocity, shape), rows(desired.attitude, q_shape),
-                          rows(desired.angular_velocity, shape), rows(acc.acceleration, shape),
-                          rows(acc.angular_acceleration, shape), mass, J, K_r, K_v, K_omega, k_q,
-                          math.inf if cap is None else float(cap), rows(natural, shape),
-                          bool(self.cancel_orbital_terms), w_frame is not None,
-                          np.zeros(3) if w_frame is None else np.asarray(w_frame, dtype=float), force, torque)
+        over_satellites(tracking_commands, len(force), n, rows(nav.position, shape), rows(nav.velocity, shape),
+                        rows(q, q_shape), rows(nav.angular_velocity, shape), rows(desired.position, shape),
+                        rows(desired.velocity, shape), rows(desired.attitude, q_shape),
+                        rows(desired.angular_velocity, shape), rows(acc.acceleration, shape),
+                        rows(acc.angular_acceleration, shape), mass, J, K_r, K_v, K_omega, k_q,
+                        math.inf if cap is None else float(cap), rows(natural, shape),
+                        bool(self.cancel_orbital_terms), w_frame is not None,
+                        np.zeros(3) if w_frame is None else np.asarray(w_frame, dtype=float), force, torque)
         return force.reshape(shape), torque.reshape(shape)
 
     def _torque(self, t: float, nav, q: np.ndarray, desired, acc) -> np.ndarray:
