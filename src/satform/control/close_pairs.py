@@ -30,6 +30,9 @@ __all__ = ["NeighbourList", "close_pairs", "nearest_pair"]
 #: Cells per axis beyond which the flat cell index could overflow int64 (the caller falls back).
 _MAX_CELLS = 2 ** 20
 
+#: Cells a point up to which the grid keeps a table of every cell (no hashing).
+DENSE_CELLS_PER_POINT = 16
+
 
 @njit(cache=True)
 def _cells(x, r, origin, n_cells):
@@ -48,17 +51,25 @@ def _find_pairs(x, r, origin, n_cells, first, second):
     """Pairs (i, j), i < j, with |x_i − x_j| ≤ r into ``first``, ``second`` (int64, in the
     order found); returns how many there are (more than the arrays hold: call again, larger).
 
-    The points are sorted by cell; a hash table maps each occupied cell to its run of points.
-    Each cell is compared with itself and the 13 neighbouring cells ahead of it in flat-index
-    order (each neighbouring pair of cells once)."""
+    The points are sorted by cell: by a counting sort into a table of every cell where the
+    grid has no more than ``DENSE_CELLS_PER_POINT`` cells a point, else by a sort and a hash
+    table of the occupied cells. Each cell is compared with itself and the 13 neighbouring
+    cells ahead of it in flat-index order (each neighbouring pair of cells once)."""
     key = _cells(x, r, origin, n_cells)
-    order = np.argsort(key)
-    sk = key[order]
     n = x.shape[0]
-    table_key, table_start, table_stop = _cell_table(sk)
+    dense = n_cells[0] * n_cells[1] * n_cells[2] <= DENSE_CELLS_PER_POINT * n + 64
+    if dense:
+        order, table_start, table_stop = _counting_sort(key, n_cells[0] * n_cells[1] * n_cells[2])
+        table_key = np.empty(0, dtype=np.int64)
+    else:
+        order = np.argsort(key)
+    sk = key[order]
+    if not dense:
+        table_key, table_start, table_stop = _cell_table(sk)
     mask = table_key.shape[0] - 1
     ny, nz = n_cells[1], n_cells[2]
     r2 = r * r
+    ahead = _cells_ahead()
     count = 0
     start = 0
     while start < n:  # one cell: points order[start:stop]
@@ -69,21 +80,64 @@ def _find_pairs(x, r, origin, n_cells, first, second):
         cz = k % nz
         cy = (k // nz) % ny
         cx = k // (nz * ny)
-        count = _compare(x, order, start, stop, start, stop, r2, True, first, second, count)
-        for dx in range(0, 2):
-            for dy in range(-1, 2):
-                for dz in range(-1, 2):
-                    if dx == 0 and (dy < 0 or (dy == 0 and dz <= 0)):
-                        continue  # itself (done), or one of the 13 cells behind (paired from there)
-                    ax, ay, az = cx + dx, cy + dy, cz + dz
-                    if ay < 0 or az < 0 or ax >= n_cells[0] or ay >= ny or az >= nz:
-                        continue
-                    slot = _lookup(table_key, mask, (ax * ny + ay) * nz + az)
-                    if slot >= 0:
-                        count = _compare(x, order, start, stop, table_start[slot], table_stop[slot], r2, False,
-                                         first, second, count)
+        for neighbour in range(14):  # the cell itself, then the 13 ahead of it
+            if neighbour == 0:
+                c0, c1 = start, stop
+            else:
+                ax, ay, az = cx + ahead[neighbour - 1, 0], cy + ahead[neighbour - 1, 1], cz + ahead[neighbour - 1, 2]
+                if ay < 0 or az < 0 or ax >= n_cells[0] or ay >= ny or az >= nz:
+                    continue
+                slot = (ax * ny + ay) * nz + az
+                if not dense:
+                    slot = _lookup(table_key, mask, slot)
+                if slot < 0 or table_start[slot] == table_stop[slot]:
+                    continue
+                c0, c1 = table_start[slot], table_stop[slot]
+            for a in range(start, stop):  # each point of the cell against the other cell's (later ones in its own)
+                pa = order[a]
+                for c in range(a + 1 if neighbour == 0 else c0, c1):
+                    pc = order[c]
+                    d0 = x[pa, 0] - x[pc, 0]
+                    d1 = x[pa, 1] - x[pc, 1]
+                    d2 = x[pa, 2] - x[pc, 2]
+                    if d0 * d0 + d1 * d1 + d2 * d2 <= r2:
+                        if count < first.shape[0]:
+                            first[count], second[count] = min(pa, pc), max(pa, pc)
+                        count += 1
         start = stop
     return count
+
+
+@njit(cache=True)
+def _counting_sort(key, cells):
+    """The points in cell order (stable) and each cell's run [start, stop) in it, (cells,)."""
+    start = np.zeros(cells + 1, dtype=np.int64)
+    for p in range(key.shape[0]):
+        start[key[p] + 1] += 1
+    for c in range(cells):
+        start[c + 1] += start[c]
+    fill = start[:cells].copy()
+    order = np.empty(key.shape[0], dtype=np.int64)
+    for p in range(key.shape[0]):
+        order[fill[key[p]]] = p
+        fill[key[p]] += 1
+    return order, start[:cells], start[1:]
+
+
+@njit(cache=True)
+def _cells_ahead():
+    """The 13 neighbouring cell offsets (13, 3) "ahead" of a cell in flat-index order: with the
+    13 behind, each neighbouring pair of cells is visited once."""
+    ahead = np.empty((13, 3), dtype=np.int64)
+    m = 0
+    for dx in range(0, 2):
+        for dy in range(-1, 2):
+            for dz in range(-1, 2):
+                if dx == 0 and (dy < 0 or (dy == 0 and dz <= 0)):
+                    continue
+                ahead[m, 0], ahead[m, 1], ahead[m, 2] = dx, dy, dz
+                m += 1
+    return ahead
 
 
 @njit(cache=True)
@@ -129,25 +183,6 @@ def _lookup(table_key, mask, k):
             return slot
         slot = (slot + 1) & mask
     return -1
-
-
-@njit(cache=True)
-def _compare(x, order, a0, a1, c0, c1, r2, same_cell, first, second, count):
-    """Every point order[a0:a1] against order[c0:c1] (those after it where the ranges share
-    the first cell); the pairs within √r2 stored from ``count`` on (while they fit); returns the
-    new count."""
-    for a in range(a0, a1):
-        pa = order[a]
-        for c in range(a + 1 if same_cell else c0, c1):
-            pc = order[c]
-            d0 = x[pa, 0] - x[pc, 0]
-            d1 = x[pa, 1] - x[pc, 1]
-            d2 = x[pa, 2] - x[pc, 2]
-            if d0 * d0 + d1 * d1 + d2 * d2 <= r2:
-                if count < first.shape[0]:
-                    first[count], second[count] = min(pa, pc), max(pa, pc)
-                count += 1
-    return count
 
 
 @njit(cache=True)
@@ -277,7 +312,7 @@ class NeighbourList:
     of points changed, or the nearest pair cannot be certified. ``skin_fraction``: skin / r.
     """
 
-    skin_fraction: float = 0.5
+    skin_fraction: float = 1.0
     radius: float = math.nan
     anchor: np.ndarray | None = None
     first: np.ndarray | None = None

@@ -65,7 +65,6 @@ Frames and units: positions (m) and velocities (m/s) in the reference frame O, a
 from __future__ import annotations
 
 import functools
-
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
@@ -351,7 +350,9 @@ def _grid_pairs(s: np.ndarray, radius: float, lists: dict | None = None):
     firsts, seconds, nearest = [], [], []
     for b in range(m):
         if lists is not None and np.isfinite(s[b]).all():
-            i, j, best = lists.setdefault(b, NeighbourList()).pairs(s[b], radius)
+            if b not in lists:
+                lists[b] = NeighbourList()
+            i, j, best = lists[b].pairs(s[b], radius)
         else:
             i, j = close_pairs(s[b], radius)
             best = _nearest_of_pairs(s[b], np.stack([i, j], axis=-1)) if len(i) else None

@@ -121,7 +121,7 @@ def relative_rate(q, w, rotating, w_frame, out):
         out[0], out[1], out[2] = w[0], w[1], w[2]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def tracking_force(s, v, s_d, v_d, a_d, m, K_r, K_v, cap, e, t1, t2, out):
     """f = m [a^d − K_r (s − s^d) − K_v (v − v^d)] (seed A eq. 13), the position error seen by
     K_r capped at ``cap`` (m; inf: none), into out (N, reference frame); e, t1, t2 are (3,)
@@ -142,7 +142,7 @@ def tracking_force(s, v, s_d, v_d, a_d, m, K_r, K_v, cap, e, t1, t2, out):
         out[j] = m * (a_d[j] - t1[j] - t2[j])
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def tracking_torque(J, w_dot_d, w, w_d, q, q_d, k_q, K_omega, qe, R_e, w_dB, wd_B, h, t1, t2, out):
     """τ = J R_e ω̇^d + ½ ω × J (ω + R_e ω^d) + k_q q⃗_e − K_ω (ω − R_e ω^d) (seed A eqs. 13–14)
     into out (body axes); mirrors control.tracking.tracking_torque."""
@@ -257,10 +257,14 @@ def per_satellite_matrix(K, n: int) -> np.ndarray:
     per-satellite matrices (control.tracking.apply_gain's readings)."""
     K = np.asarray(K, dtype=float)
     if K.ndim >= 2 and K.shape[-2:] == (3, 3):
-        return np.ascontiguousarray(np.broadcast_to(K, (n, 3, 3)))
+        return np.array(np.broadcast_to(K, (n, 3, 3)), order="C")  # writable: one array type to compile for
     return np.ascontiguousarray(np.broadcast_to(K, (n,))[:, None, None] * np.eye(3))
 
 
 def rows(a, shape: tuple[int, ...]) -> np.ndarray:
-    """``a`` broadcast to ``shape`` (…, n, k) and laid out as contiguous rows (M·n, k)."""
-    return np.ascontiguousarray(np.broadcast_to(np.asarray(a, dtype=float), shape)).reshape(-1, shape[-1])
+    """``a`` broadcast to ``shape`` (…, n, k) and laid out as contiguous, writable rows (M·n, k)
+    (a view where it already is; writable, so the kernels see one array type and compile once)."""
+    b = np.asarray(a, dtype=float)
+    if b.shape != tuple(shape) or not (b.flags.c_contiguous and b.flags.writeable):
+        b = np.array(np.broadcast_to(b, shape), dtype=float, order="C")
+    return b.reshape(-1, shape[-1])

@@ -248,7 +248,7 @@ class PlantConstants:
     mus: np.ndarray  # (F,) m³/s²
 
     @classmethod
-    def of(cls, plant) -> "PlantConstants":
+    def of(cls, plant) -> PlantConstants:
         from ..frames import LVLHFrame
 
         frame = plant.frame

@@ -21,7 +21,7 @@ import os
 import threading
 from concurrent.futures import ThreadPoolExecutor
 
-__all__ = ["PARALLEL_MIN_N", "thread_count", "over_satellites"]
+__all__ = ["PARALLEL_MIN_N", "over_satellites", "thread_count"]
 
 #: Satellites from which a kernel's satellites are shared among threads.
 PARALLEL_MIN_N = 2000

@@ -109,10 +109,10 @@ class VSTracking(Controller):
         cached = getattr(self, "_gain_arrays", None)
         if cached is None or cached[0] != n:
             cached = self._gain_arrays = (
-                n, np.ascontiguousarray(np.broadcast_to(self.design.mass_kg, (n,)), dtype=float),
-                np.ascontiguousarray(np.broadcast_to(self.design.inertia, (n, 3, 3)), dtype=float),
+                n, np.array(np.broadcast_to(self.design.mass_kg, (n,)), dtype=float),
+                np.array(np.broadcast_to(self.design.inertia, (n, 3, 3)), dtype=float),
                 per_satellite_matrix(self.K_r, n), per_satellite_matrix(self.K_v, n),
-                per_satellite_matrix(self.K_omega, n), np.ascontiguousarray(np.broadcast_to(self.k_q, (n,)), dtype=float))
+                per_satellite_matrix(self.K_omega, n), np.array(np.broadcast_to(self.k_q, (n,)), dtype=float))
         return cached[1:]
 
     def _swarm_command(self, t: float, nav, q: np.ndarray, desired, acc) -> tuple[np.ndarray, np.ndarray]:
