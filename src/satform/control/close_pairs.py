@@ -46,26 +46,31 @@ def _cells(x, r, origin, n_cells):
     return key
 
 
+def _sorted_cells(x: np.ndarray, r: float, origin: np.ndarray, n_cells: np.ndarray):
+    """The points of x (N, 3) sorted by cell (edge r from ``origin``): (their cell keys in
+    order, the order (N,), the cell table: keys (empty for a table of every cell), and each
+    cell's run [start, stop) in the order). A counting sort into a table of every cell where the
+    grid has at most ``DENSE_CELLS_PER_POINT`` cells a point; else numpy's sort and a hash table
+    of the occupied cells."""
+    key = _cells(x, r, origin, n_cells)
+    cells = int(np.prod(n_cells))
+    if cells <= DENSE_CELLS_PER_POINT * len(x) + 64:
+        order, start, stop = _counting_sort(key, cells)
+        return key[order], order, np.empty(0, dtype=np.int64), start, stop
+    order = np.argsort(key)
+    sorted_keys = key[order]
+    return (sorted_keys, order, *_cell_table(sorted_keys))
+
+
 @njit(cache=True)
-def _find_pairs(x, r, origin, n_cells, first, second):
+def _find_pairs(x, r, sk, order, table_key, table_start, table_stop, n_cells, first, second):
     """Pairs (i, j), i < j, with |x_i − x_j| ≤ r into ``first``, ``second`` (int64, in the
     order found); returns how many there are (more than the arrays hold: call again, larger).
-
-    The points are sorted by cell: by a counting sort into a table of every cell where the
-    grid has no more than ``DENSE_CELLS_PER_POINT`` cells a point, else by a sort and a hash
-    table of the occupied cells. Each cell is compared with itself and the 13 neighbouring
-    cells ahead of it in flat-index order (each neighbouring pair of cells once)."""
-    key = _cells(x, r, origin, n_cells)
+    The points sorted by cell as :func:`_sorted_cells` gives them; each cell is compared with
+    itself and the 13 neighbouring cells ahead of it in flat-index order (each neighbouring pair
+    of cells once)."""
     n = x.shape[0]
-    dense = n_cells[0] * n_cells[1] * n_cells[2] <= DENSE_CELLS_PER_POINT * n + 64
-    if dense:
-        order, table_start, table_stop = _counting_sort(key, n_cells[0] * n_cells[1] * n_cells[2])
-        table_key = np.empty(0, dtype=np.int64)
-    else:
-        order = np.argsort(key)
-    sk = key[order]
-    if not dense:
-        table_key, table_start, table_stop = _cell_table(sk)
+    dense = table_key.shape[0] == 0
     mask = table_key.shape[0] - 1
     ny, nz = n_cells[1], n_cells[2]
     r2 = r * r
@@ -211,9 +216,8 @@ def _grid(x: np.ndarray, r: float):
     return lo, n_cells
 
 
-@njit(cache=True)
-def _lexicographic(first, second, n):
-    """The pairs sorted by first index, then second."""
+def _lexicographic(first: np.ndarray, second: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """The pairs sorted by first index, then second (each key first·n + second is unique)."""
     order = np.argsort(first * n + second)
     return first[order], second[order]
 
@@ -225,10 +229,12 @@ def close_pairs(x: np.ndarray, r: float) -> tuple[np.ndarray, np.ndarray]:
     grid = _grid(x, r) if len(x) > 1 else None
     if grid is None:
         return _tree_pairs(x, r)
+    origin, n_cells = grid
+    cells = _sorted_cells(x, float(r), origin, n_cells)
     size = 8 * len(x)
     while True:
         first, second = np.empty(size, dtype=np.int64), np.empty(size, dtype=np.int64)
-        count = _find_pairs(x, float(r), *grid, first, second)
+        count = _find_pairs(x, float(r), *cells, n_cells, first, second)
         if count <= size:
             break
         size = count

@@ -107,7 +107,7 @@ def _rotate(q0, q1, q2, qw, v0, v1, v2, out):
     out[2] = v2 + qw * t2 + (q0 * t1 - q1 * t0)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _derivative(y, A, mass, J, Jinv, rotating, w_frame, origin, has_origin, kinds, mus, g0s,
                 force, force_is_body, tau, dy, scratch):
     """dy/dt of one satellite's state y = [r (3), v (3), attitude (A), ω (3)] with a held force
@@ -192,7 +192,7 @@ def advance_pieces(x, N, A, mass, J, Jinv, rotating, w_frame, origin, has_origin
                 f, body, tau = forces[o, b, i], force_is_body[o], torques[o, b, i]
                 for j in range(m):
                     tmp[j] = y[j]
-                for s in range(4):  # the stages in a loop: one inlined copy of the derivative
+                for s in range(4):  # the classical stages
                     _derivative(tmp, A, mass[i], J[i], Jinv[i], rotating, w_frame, origin, has_origin, kinds, mus,
                                 g0s, f, body, tau, ks[s], scratch)
                     if s < 3:

@@ -255,6 +255,7 @@ def evaluate_pipeline(X, N, vs_at, offset, offset_velocity, attitude_offset, rat
     y, dy, scratch, zero = np.empty(13), np.empty(13), np.empty(22), np.zeros(3)
     fi, taui, w_d, w_dot_d, frame_D = np.empty(3), np.empty(3), np.empty(3), np.empty(3), np.empty(3)
     E_one = np.empty(1)
+    A = q.shape[0]  # 4 (quaternions), as a run-time integer: the plant kernel's compiled derivative serves
     g0s = origin_gravities(origin, has_origin, kinds, mus)
     for b in range(X.shape[0]):
         x = X[b]
@@ -283,7 +284,7 @@ def evaluate_pipeline(X, N, vs_at, offset, offset_velocity, attitude_offset, rat
             tracking_force(y[0:3], y[3:6], pos_d[i], vel_d[i], acc_d[i], mass_d[i], K_r[i], K_v[i], cap, e, t1, t2,
                            fi)
             if cancel:  # the design model's natural acceleration (no force, no torque) fed back
-                _plant_derivative(y, 4, mass_d[i], J_d[i], J_d[i], rotating, w_frame, origin, has_origin, kinds,
+                _plant_derivative(y, A, mass_d[i], J_d[i], J_d[i], rotating, w_frame, origin, has_origin, kinds,
                                   mus, g0s, zero, False, zero, dy, scratch)
                 for j in range(3):
                     fi[j] = fi[j] - mass_d[i] * dy[3 + j]
@@ -303,7 +304,7 @@ def evaluate_pipeline(X, N, vs_at, offset, offset_velocity, attitude_offset, rat
                 relative_rate(q, w, rotating, w_frame, w_rel)
             tracking_torque(J_d[i], w_dot_d, w_rel, w_d, q, att_d[i], k_q[i], K_omega[i], qe, R_e, w_dB, wd_B,
                              h, t1, t2, taui)
-            _plant_derivative(y, 4, mass[i], J[i], Jinv[i], rotating, w_frame, origin, has_origin, kinds, mus,
+            _plant_derivative(y, A, mass[i], J[i], Jinv[i], rotating, w_frame, origin, has_origin, kinds, mus,
                               g0s, fi, False, taui, dy, scratch)
             for j in range(3):
                 dX[b, 3 * i + j] = dy[j]
