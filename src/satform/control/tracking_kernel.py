@@ -100,7 +100,7 @@ def error_quaternion(q, qd, out):
 @njit(cache=True)
 def rotate_conj(q, v, out):
     """R(q)ᵀ v into out (3,): attitude.quat_rotate of q's conjugate."""
-    _rotate(-q[0], -q[1], -q[2], q[3], v[0], v[1], v[2], out)
+    out[0], out[1], out[2] = _rotate(-q[0], -q[1], -q[2], q[3], v[0], v[1], v[2])
 
 
 @njit(cache=True, nogil=True)

@@ -45,14 +45,14 @@ FORCE_CW = 2  # −n² (s − 3 (s·r̂₀) r̂₀)
 
 
 # --------------------------------------------------------------------------- scalar pieces
+# Vectors are passed and returned as scalars (tuples), not written into scratch arrays: less
+# for numba to compile, and nothing for LLVM to keep in memory.
 @njit(cache=True, inline="always")
-def _gravity(v0, v1, v2, mu, out):
-    """``−μ v / |v|³`` into out (3,); mirrors frames.two_body_acceleration."""
+def _gravity(v0, v1, v2, mu):
+    """``−μ v / |v|³`` (3 scalars); mirrors frames.two_body_acceleration."""
     rn = math.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
     c = math.pow(rn, 3.0)
-    out[0] = -mu * v0 / c
-    out[1] = -mu * v1 / c
-    out[2] = -mu * v2 / c
+    return -mu * v0 / c, -mu * v1 / c, -mu * v2 / c
 
 
 @njit(cache=True)
@@ -62,87 +62,93 @@ def origin_gravities(origin, has_origin, kinds, mus):
     g0s = np.zeros((kinds.shape[0], 3))
     for f in range(kinds.shape[0]):
         if kinds[f] == FORCE_TWO_BODY and has_origin:
-            _gravity(origin[0], origin[1], origin[2], mus[f], g0s[f])
+            g0s[f, 0], g0s[f, 1], g0s[f, 2] = _gravity(origin[0], origin[1], origin[2], mus[f])
     return g0s
 
 
 @njit(cache=True)
-def _specific(p, origin, has_origin, kinds, mus, g0s, acc, g):
-    """Sum of the force models at positions p (3,) (m/s², frame axes) into acc; False when
-    there are none; g0s (F, 3) from :func:`origin_gravities`. Mirrors Plant.specific_acceleration
-    with TwoBodyGravity and LinearizedGravity."""
+def _specific(p0, p1, p2, origin, has_origin, kinds, mus, g0s):
+    """Sum of the force models at the position p (m/s², frame axes): (a0, a1, a2, False when
+    there are none); g0s (F, 3) from :func:`origin_gravities`. Mirrors
+    Plant.specific_acceleration with TwoBodyGravity and LinearizedGravity."""
     any_force = False
+    s0, s1, s2 = 0.0, 0.0, 0.0
     for f in range(kinds.shape[0]):
         mu = mus[f]
         if kinds[f] == FORCE_TWO_BODY:
-            _gravity(p[0] + origin[0], p[1] + origin[1], p[2] + origin[2], mu, g)
+            a0, a1, a2 = _gravity(p0 + origin[0], p1 + origin[1], p2 + origin[2], mu)
             if has_origin:
-                a0, a1, a2 = g[0] - g0s[f, 0], g[1] - g0s[f, 1], g[2] - g0s[f, 2]
-            else:
-                a0, a1, a2 = g[0], g[1], g[2]
+                a0, a1, a2 = a0 - g0s[f, 0], a1 - g0s[f, 1], a2 - g0s[f, 2]
         else:  # FORCE_CW about the origin
             r0n = math.sqrt(origin[0] * origin[0] + origin[1] * origin[1] + origin[2] * origin[2])
             n2 = mu / math.pow(r0n, 3.0)
             u0, u1, u2 = origin[0] / r0n, origin[1] / r0n, origin[2] / r0n
-            radial = p[0] * u0 + p[1] * u1 + p[2] * u2
-            a0 = -n2 * (p[0] - 3.0 * radial * u0)
-            a1 = -n2 * (p[1] - 3.0 * radial * u1)
-            a2 = -n2 * (p[2] - 3.0 * radial * u2)
+            radial = p0 * u0 + p1 * u1 + p2 * u2
+            a0 = -n2 * (p0 - 3.0 * radial * u0)
+            a1 = -n2 * (p1 - 3.0 * radial * u1)
+            a2 = -n2 * (p2 - 3.0 * radial * u2)
         if any_force:
-            acc[0], acc[1], acc[2] = acc[0] + a0, acc[1] + a1, acc[2] + a2
+            s0, s1, s2 = s0 + a0, s1 + a1, s2 + a2
         else:
-            acc[0], acc[1], acc[2] = a0, a1, a2
+            s0, s1, s2 = a0, a1, a2
             any_force = True
-    return any_force
+    return s0, s1, s2, any_force
 
 
 @njit(cache=True, inline="always")
-def _rotate(q0, q1, q2, qw, v0, v1, v2, out):
-    """``R(q) v`` into out (3,); mirrors attitude.quat_rotate."""
+def _rotate(q0, q1, q2, qw, v0, v1, v2):
+    """``R(q) v`` (3 scalars); mirrors attitude.quat_rotate."""
     t0 = 2.0 * (q1 * v2 - q2 * v1)
     t1 = 2.0 * (q2 * v0 - q0 * v2)
     t2 = 2.0 * (q0 * v1 - q1 * v0)
-    out[0] = v0 + qw * t0 + (q1 * t2 - q2 * t1)
-    out[1] = v1 + qw * t1 + (q2 * t0 - q0 * t2)
-    out[2] = v2 + qw * t2 + (q0 * t1 - q1 * t0)
+    return v0 + qw * t0 + (q1 * t2 - q2 * t1), v1 + qw * t1 + (q2 * t0 - q0 * t2), v2 + qw * t2 + (q0 * t1 - q1 * t0)
+
+
+@njit(cache=True, inline="always")
+def _natural(p0, p1, p2, v0, v1, v2, rotating, w_frame, origin, has_origin, kinds, mus, g0s):
+    """The acceleration with no applied force (3 scalars, m/s², frame axes) and whether there
+    is any: the force models, and a constant-rate frame's apparent terms (LVLHFrame.kinematic_
+    acceleration: specific − 2 ω × ṡ − ω × (ω × s))."""
+    a0, a1, a2, any_acc = _specific(p0, p1, p2, origin, has_origin, kinds, mus, g0s)
+    if rotating:
+        w0, w1, w2 = w_frame[0], w_frame[1], w_frame[2]
+        c0, c1, c2 = 2.0 * (w1 * v2 - w2 * v1), 2.0 * (w2 * v0 - w0 * v2), 2.0 * (w0 * v1 - w1 * v0)
+        x0, x1, x2 = w1 * p2 - w2 * p1, w2 * p0 - w0 * p2, w0 * p1 - w1 * p0
+        e0, e1, e2 = w1 * x2 - w2 * x1, w2 * x0 - w0 * x2, w0 * x1 - w1 * x0
+        if any_acc:
+            a0, a1, a2 = a0 - c0 - e0, a1 - c1 - e1, a2 - c2 - e2
+        else:
+            a0, a1, a2 = -c0 - e0, -c1 - e1, -c2 - e2
+            any_acc = True
+    return a0, a1, a2, any_acc
 
 
 @njit(cache=True)
 def _derivative(y, A, mass, J, Jinv, rotating, w_frame, origin, has_origin, kinds, mus, g0s,
-                force, force_is_body, tau, dy, scratch):
+                force, force_is_body, tau, dy):
     """dy/dt of one satellite's state y = [r (3), v (3), attitude (A), ω (3)] with a held force
     (frame axes, or body axes when ``force_is_body``) and body torque; mirrors Plant.derivative
     in an inertial frame or a constant-rate one (a circular orbit's LVLH)."""
-    p, acc, g, q, fr, wr = scratch[0:3], scratch[3:6], scratch[6:9], scratch[12:16], scratch[16:19], scratch[19:22]
     ia, iw = 6, 6 + A
-    p[0], p[1], p[2] = y[0], y[1], y[2]
     v0, v1, v2 = y[3], y[4], y[5]
-    has_specific = _specific(p, origin, has_origin, kinds, mus, g0s, acc, g)
+    a0, a1, a2, has_acc = _natural(y[0], y[1], y[2], v0, v1, v2, rotating, w_frame, origin, has_origin, kinds,
+                                   mus, g0s)
     if A == 4:
-        q[0], q[1], q[2], q[3] = y[ia], y[ia + 1], y[ia + 2], y[ia + 3]
+        q0, q1, q2, q3 = y[ia], y[ia + 1], y[ia + 2], y[ia + 3]
     else:  # quat_from_mrp
         s0, s1, s2 = y[ia], y[ia + 1], y[ia + 2]
         n2 = s0 * s0 + s1 * s1 + s2 * s2
         d = 1.0 + n2
-        q[0], q[1], q[2], q[3] = 2.0 * s0 / d, 2.0 * s1 / d, 2.0 * s2 / d, (1.0 - n2) / d
-    if rotating:  # LVLHFrame.kinematic_acceleration: specific − 2 ω × ṡ − ω × (ω × s)
-        w0, w1, w2 = w_frame[0], w_frame[1], w_frame[2]
-        c0, c1, c2 = 2.0 * (w1 * v2 - w2 * v1), 2.0 * (w2 * v0 - w0 * v2), 2.0 * (w0 * v1 - w1 * v0)
-        x0, x1, x2 = w1 * p[2] - w2 * p[1], w2 * p[0] - w0 * p[2], w0 * p[1] - w1 * p[0]
-        e0, e1, e2 = w1 * x2 - w2 * x1, w2 * x0 - w0 * x2, w0 * x1 - w1 * x0
-        if has_specific:
-            acc[0], acc[1], acc[2] = acc[0] - c0 - e0, acc[1] - c1 - e1, acc[2] - c2 - e2
-        else:
-            acc[0], acc[1], acc[2] = -c0 - e0, -c1 - e1, -c2 - e2
-            has_specific = True
+        q0, q1, q2, q3 = 2.0 * s0 / d, 2.0 * s1 / d, 2.0 * s2 / d, (1.0 - n2) / d
     if force_is_body:  # FlightSoftware._commands: thrust is fixed in the body
-        _rotate(q[0], q[1], q[2], q[3], force[0], force[1], force[2], fr)
+        f0, f1, f2 = _rotate(q0, q1, q2, q3, force[0], force[1], force[2])
     else:
-        fr[0], fr[1], fr[2] = force[0], force[1], force[2]
+        f0, f1, f2 = force[0], force[1], force[2]
     dy[0], dy[1], dy[2] = v0, v1, v2
-    for j in range(3):
-        control = fr[j] / mass
-        dy[3 + j] = acc[j] + control if has_specific else control
+    if has_acc:
+        dy[3], dy[4], dy[5] = a0 + f0 / mass, a1 + f1 / mass, a2 + f2 / mass
+    else:
+        dy[3], dy[4], dy[5] = f0 / mass, f1 / mass, f2 / mass
     # Euler's equation (rotation.euler_rate)
     o0, o1, o2 = y[iw], y[iw + 1], y[iw + 2]
     h0 = o0 * J[0, 0] + o1 * J[0, 1] + o2 * J[0, 2]
@@ -156,8 +162,8 @@ def _derivative(y, A, mass, J, Jinv, rotating, w_frame, origin, has_origin, kind
     dy[iw + 2] = r0 * Jinv[2, 0] + r1 * Jinv[2, 1] + r2 * Jinv[2, 2]
     # the body rate relative to the frame (rotation.relative_body_rate), then the kinematics
     if rotating:
-        _rotate(-q[0], -q[1], -q[2], q[3], w_frame[0], w_frame[1], w_frame[2], wr)
-        b0, b1, b2 = o0 - wr[0], o1 - wr[1], o2 - wr[2]
+        b0, b1, b2 = _rotate(-q0, -q1, -q2, q3, w_frame[0], w_frame[1], w_frame[2])
+        b0, b1, b2 = o0 - b0, o1 - b1, o2 - b2
     else:
         b0, b1, b2 = o0, o1, o2
     attitude_kinematics(y, ia, A, b0, b1, b2, dy)
@@ -175,7 +181,6 @@ def advance_pieces(x, N, A, mass, J, Jinv, rotating, w_frame, origin, has_origin
     y = np.empty(m)
     tmp = np.empty(m)
     ks = np.empty((4, m))
-    scratch = np.empty(22)
     g0s = origin_gravities(origin, has_origin, kinds, mus)
     for b in range(x.shape[0]):
         for i in range(i0, i1):
@@ -194,7 +199,7 @@ def advance_pieces(x, N, A, mass, J, Jinv, rotating, w_frame, origin, has_origin
                     tmp[j] = y[j]
                 for s in range(4):  # the classical stages
                     _derivative(tmp, A, mass[i], J[i], Jinv[i], rotating, w_frame, origin, has_origin, kinds, mus,
-                                g0s, f, body, tau, ks[s], scratch)
+                                g0s, f, body, tau, ks[s])
                     if s < 3:
                         c = h if s == 2 else 0.5 * h
                         for j in range(m):
@@ -217,23 +222,14 @@ def natural_accelerations(position, velocity, rotating, w_frame, origin, has_ori
     position, velocity (R, 3) into out (R, 3): the force models plus a constant-rate frame's
     apparent terms; mirrors Plant.natural_acceleration as :func:`_derivative` does. No GIL."""
     g0s = origin_gravities(origin, has_origin, kinds, mus)
-    p, acc, g = np.empty(3), np.empty(3), np.empty(3)
     for r in range(r0, r1):
-        p[0], p[1], p[2] = position[r, 0], position[r, 1], position[r, 2]
-        v0, v1, v2 = velocity[r, 0], velocity[r, 1], velocity[r, 2]
-        has_specific = _specific(p, origin, has_origin, kinds, mus, g0s, acc, g)
-        if rotating:
-            w0, w1, w2 = w_frame[0], w_frame[1], w_frame[2]
-            c0, c1, c2 = 2.0 * (w1 * v2 - w2 * v1), 2.0 * (w2 * v0 - w0 * v2), 2.0 * (w0 * v1 - w1 * v0)
-            x0, x1, x2 = w1 * p[2] - w2 * p[1], w2 * p[0] - w0 * p[2], w0 * p[1] - w1 * p[0]
-            e0, e1, e2 = w1 * x2 - w2 * x1, w2 * x0 - w0 * x2, w0 * x1 - w1 * x0
-            if has_specific:
-                acc[0], acc[1], acc[2] = acc[0] - c0 - e0, acc[1] - c1 - e1, acc[2] - c2 - e2
-            else:
-                acc[0], acc[1], acc[2] = -c0 - e0, -c1 - e1, -c2 - e2
-        elif not has_specific:
-            acc[0], acc[1], acc[2] = 0.0, 0.0, 0.0
-        out[r, 0], out[r, 1], out[r, 2] = acc[0], acc[1], acc[2]
+        a0, a1, a2, any_acc = _natural(position[r, 0], position[r, 1], position[r, 2], velocity[r, 0],
+                                       velocity[r, 1], velocity[r, 2], rotating, w_frame, origin, has_origin, kinds,
+                                       mus, g0s)
+        if any_acc:
+            out[r, 0], out[r, 1], out[r, 2] = a0, a1, a2
+        else:
+            out[r, 0], out[r, 1], out[r, 2] = 0.0, 0.0, 0.0
 
 
 @dataclass(frozen=True)

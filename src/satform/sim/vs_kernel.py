@@ -252,7 +252,7 @@ def evaluate_pipeline(X, N, vs_at, offset, offset_velocity, attitude_offset, rat
     q, qe, R_e = np.empty(4), np.empty(4), np.empty((3, 3))
     w_rel, w_dB, wd_B, e, t1, t2, h = (np.empty(3), np.empty(3), np.empty(3), np.empty(3), np.empty(3),
                                        np.empty(3), np.empty(3))
-    y, dy, scratch, zero = np.empty(13), np.empty(13), np.empty(22), np.zeros(3)
+    y, dy, zero = np.empty(13), np.empty(13), np.zeros(3)
     fi, taui, w_d, w_dot_d, frame_D = np.empty(3), np.empty(3), np.empty(3), np.empty(3), np.empty(3)
     E_one = np.empty(1)
     A = q.shape[0]  # 4 (quaternions), as a run-time integer: the plant kernel's compiled derivative serves
@@ -285,7 +285,7 @@ def evaluate_pipeline(X, N, vs_at, offset, offset_velocity, attitude_offset, rat
                            fi)
             if cancel:  # the design model's natural acceleration (no force, no torque) fed back
                 _plant_derivative(y, A, mass_d[i], J_d[i], J_d[i], rotating, w_frame, origin, has_origin, kinds,
-                                  mus, g0s, zero, False, zero, dy, scratch)
+                                  mus, g0s, zero, False, zero, dy)
                 for j in range(3):
                     fi[j] = fi[j] - mass_d[i] * dy[3 + j]
             # the torque of seed A eq. 13, on rates relative to the frame, or on inertial rates with
@@ -305,7 +305,7 @@ def evaluate_pipeline(X, N, vs_at, offset, offset_velocity, attitude_offset, rat
             tracking_torque(J_d[i], w_dot_d, w_rel, w_d, q, att_d[i], k_q[i], K_omega[i], qe, R_e, w_dB, wd_B,
                              h, t1, t2, taui)
             _plant_derivative(y, A, mass[i], J[i], Jinv[i], rotating, w_frame, origin, has_origin, kinds, mus,
-                              g0s, fi, False, taui, dy, scratch)
+                              g0s, fi, False, taui, dy)
             for j in range(3):
                 dX[b, 3 * i + j] = dy[j]
                 dX[b, 3 * N + 3 * i + j] = dy[3 + j]
