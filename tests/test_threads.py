@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import multiprocessing
 
 import numpy as np
@@ -21,7 +22,7 @@ def test_the_ranges_cover_every_satellite_once(monkeypatch):
     over_satellites(kernel, 3 * PARALLEL_MIN_N + 7, "x")
     ranges = sorted((i0, i1) for _, i0, i1 in seen)
     assert len(ranges) == 3 and ranges[0][0] == 0 and ranges[-1][1] == 3 * PARALLEL_MIN_N + 7
-    assert all(a[1] == b[0] for a, b in zip(ranges, ranges[1:]))
+    assert all(a[1] == b[0] for a, b in itertools.pairwise(ranges))
     seen.clear()
     over_satellites(kernel, PARALLEL_MIN_N - 1, "y")
     assert seen == [("y", 0, PARALLEL_MIN_N - 1)]  # a small swarm stays on this thread

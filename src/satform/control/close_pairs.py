@@ -135,7 +135,7 @@ def _cells_ahead():
     13 behind, each neighbouring pair of cells is visited once."""
     ahead = np.empty((13, 3), dtype=np.int64)
     m = 0
-    for dx in range(0, 2):
+    for dx in range(2):
         for dy in range(-1, 2):
             for dz in range(-1, 2):
                 if dx == 0 and (dy < 0 or (dy == 0 and dz <= 0)):

@@ -34,15 +34,25 @@ import time
 import numpy as np
 from numba import njit
 
-from . import kernels, plant_kernel
 from ..control import tracking_kernel
+from ..control.tracking_kernel import (
+    cross3,
+    error_quaternion,
+    formation_errors,
+    mtv,
+    mv,
+    quat_matrix,
+    quat_product,
+    relative_rate,
+    rotate_conj,
+    tracking_force,
+    tracking_torque,
+)
+from . import kernels, plant_kernel
 from .environment_kernels import drop_stale_numba_cache
+from .kernels import normalize_attitude
 from .plant_kernel import _derivative as _plant_derivative
 from .plant_kernel import origin_gravities
-from .kernels import normalize_attitude
-from ..control.tracking_kernel import (cross3, error_quaternion, mtv, mv, quat_matrix, quat_product,
-                                      formation_errors, relative_rate, rotate_conj,
-                                      tracking_force, tracking_torque)
 
 __all__ = ["KERNEL", "VSPipeline", "evaluate_pipeline"]
 
