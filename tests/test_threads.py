@@ -96,3 +96,45 @@ def test_a_swarm_on_threads_is_the_swarm_on_one(monkeypatch):
     for name in ("position", "velocity", "attitude", "angular_velocity", "force", "torque"):
         assert np.array_equal(a.dataset[name].values, b.dataset[name].values), name
     assert not np.array_equal(a.dataset.position.values[0], a.dataset.position.values[-1])
+
+
+def test_an_error_on_a_helper_thread_reaches_the_caller(monkeypatch):
+    monkeypatch.setenv("SATFORM_THREADS", "2")
+
+    def kernel(i0, i1):
+        if i0 > 0:
+            raise RuntimeError(f"range {i0}")
+
+    with pytest.raises(RuntimeError, match="range"):
+        over_satellites(kernel, 2 * PARALLEL_MIN_N)
+    over_satellites(lambda i0, i1: None, 2 * PARALLEL_MIN_N)  # the helper still serves
+
+
+def test_calls_from_two_threads_at_once_each_finish_their_own_work(monkeypatch):
+    """Two simulations on threads of one process (a threaded Dask worker): each call returns
+    only when all of its satellites are done."""
+    import threading
+    import time
+
+    monkeypatch.setenv("SATFORM_THREADS", "2")
+    n = 2 * PARALLEL_MIN_N
+    failures = []
+
+    def caller(tag):
+        for round_ in range(30):
+            out = np.zeros(n)
+
+            def kernel(i0, i1, out=out):
+                time.sleep(0.0005)
+                out[i0:i1] = round_ + 1
+
+            over_satellites(kernel, n)
+            if not np.all(out == round_ + 1):
+                failures.append((tag, round_))
+
+    threads_ = [threading.Thread(target=caller, args=(t,)) for t in range(2)]
+    for t in threads_:
+        t.start()
+    for t in threads_:
+        t.join()
+    assert failures == []

@@ -88,15 +88,14 @@ class Command:
 
 def _in_body_axes(q: np.ndarray, force: np.ndarray) -> np.ndarray:
     """R(q)ᵀ f (…, N, 3): compiled for a large swarm (:mod:`satform.control.swarm_laws`), the
-    same numbers."""
+    same numbers (on this thread: too little work to hand to another)."""
     from ..control import swarm_laws
     from ..control.tracking_kernel import rotate_conj_rows, rows
     force = np.asarray(force, dtype=float)
     if force.ndim < 2 or not swarm_laws.use_compiled(force.shape[-2], "body-axes rotation", rotate_conj_rows):
         return quat_rotate(quat_conjugate(q), force)
-    from ..sim.threads import over_satellites
     f, out = rows(force, force.shape), np.empty(force.shape)
-    over_satellites(rotate_conj_rows, len(f), rows(q, force.shape[:-1] + (4,)), f, out.reshape(-1, 3))
+    rotate_conj_rows(rows(q, force.shape[:-1] + (4,)), f, out.reshape(-1, 3), 0, len(f))
     return out
 
 

@@ -18,16 +18,17 @@ more than it saves). The count is every core of the process's CPU affinity, exce
 from __future__ import annotations
 
 import os
+import queue
 import threading
-from concurrent.futures import ThreadPoolExecutor
 
 __all__ = ["PARALLEL_MIN_N", "over_satellites", "thread_count"]
 
 #: Satellites from which a kernel's satellites are shared among threads.
 PARALLEL_MIN_N = 2000
 
-_pool: dict = {"executor": None, "size": 0}
+_workers: list = []  # (jobs, results) queues of the helper threads, started on first use
 _lock = threading.Lock()
+_dispatch = threading.Lock()  # one call at a time shares the helpers; a concurrent one runs alone
 
 
 def thread_count() -> int:
@@ -47,27 +48,56 @@ def thread_count() -> int:
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
 
 
-def _executor(size: int) -> ThreadPoolExecutor:
+def _serve(jobs: queue.SimpleQueue, results: queue.SimpleQueue) -> None:
+    """A helper thread: run each (kernel, args) it is given; put None, or the exception."""
+    while True:
+        kernel, args = jobs.get()
+        try:
+            kernel(*args)
+            results.put(None)
+        except BaseException as exc:  # handed back to the caller
+            results.put(exc)
+
+
+def _helpers(count: int) -> list:
+    """At least ``count`` helper threads (daemons, kept for the process: a hand-off to a waiting
+    thread costs tens of µs, a new thread more)."""
     with _lock:
-        if _pool["size"] != size:
-            if _pool["executor"] is not None:
-                _pool["executor"].shutdown(wait=True)
-            _pool["executor"], _pool["size"] = ThreadPoolExecutor(max_workers=size,
-                                                                  thread_name_prefix="satform"), size
-        return _pool["executor"]
+        while len(_workers) < count:
+            pair = (queue.SimpleQueue(), queue.SimpleQueue())
+            threading.Thread(target=_serve, args=pair, daemon=True, name=f"satform-{len(_workers) + 1}").start()
+            _workers.append(pair)
+        return _workers[:count]
 
 
 def over_satellites(kernel, n: int, *args) -> None:
     """``kernel(*args, i0, i1)`` for contiguous ranges [i0, i1) covering 0 … n − 1: one range
-    (this thread) below :data:`PARALLEL_MIN_N`, else one per thread, run at once. ``kernel``
-    must release the GIL and write only its own satellites' results."""
+    (this thread) below :data:`PARALLEL_MIN_N`, else one per thread, run at once (and on this
+    thread alone while another thread's call holds the helpers). ``kernel`` must release the GIL
+    and write only its own satellites' results."""
     threads = min(thread_count(), max(1, n // (PARALLEL_MIN_N // 2))) if n >= PARALLEL_MIN_N else 1
-    if threads == 1:
+    if threads == 1 or not _dispatch.acquire(blocking=False):
         kernel(*args, 0, n)
         return
+    try:
+        _share(kernel, n, threads, args)
+    finally:
+        _dispatch.release()
+
+
+def _share(kernel, n: int, threads: int, args: tuple) -> None:
+    """:func:`over_satellites` on ``threads`` threads (this one and helpers)."""
     bounds = [n * k // threads for k in range(threads + 1)]
-    pool = _executor(threads - 1)
-    futures = [pool.submit(kernel, *args, bounds[k], bounds[k + 1]) for k in range(1, threads)]
-    kernel(*args, bounds[0], bounds[1])  # the first range on this thread
-    for f in futures:
-        f.result()
+    helpers = _helpers(threads - 1)
+    for k, (jobs, _) in enumerate(helpers, start=1):
+        jobs.put((kernel, (*args, bounds[k], bounds[k + 1])))
+    failure = None
+    try:
+        kernel(*args, bounds[0], bounds[1])  # the first range on this thread
+    except BaseException as exc:
+        failure = exc
+    for _, results in helpers:  # wait for every helper, even after a failure here
+        exc = results.get()
+        failure = failure or exc
+    if failure is not None:
+        raise failure
