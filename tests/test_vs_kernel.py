@@ -178,3 +178,25 @@ def test_every_stiff_method_runs_on_the_kernel(method):
     result = satform.simulate(scenario)
     assert result.summary["integrator"]["name"] == method
     assert result.summary["integrator"]["kernel"] == "numba-pipeline"
+
+
+@pytest.mark.parametrize("nonsmooth", [False, True])
+def test_the_compiled_vs_law_is_numpys_to_the_bit(nonsmooth):
+    """vs_derivative_compiled (what a large swarm's sampled guidance runs) against
+    virtual_structure.vs_derivative, over random states, formation errors and a batch; with the
+    eq. 12 terms k_p, k_a, k_e on as well."""
+    from satform.control.virtual_structure import vs_derivative
+    from satform.sim.vs_kernel import vs_derivative_compiled, vs_law_arrays
+
+    g = build(satform.load_scenario("vs-orbit")).model.fsw.guidance
+    gains = dataclasses.replace(g.gains, k_p=0.3, k_a=0.2, k_e=0.1) if nonsmooth else g.gains
+    law = vs_law_arrays(gains, g.goal)
+    rng = np.random.default_rng(5)
+    vs = g.goal.as_state() + rng.normal(0.0, 0.3, (4, 19))
+    vs[:, 6:10] /= np.linalg.norm(vs[:, 6:10], axis=-1, keepdims=True)
+    E = np.abs(rng.normal(0.0, 2.0, 4))
+    for a, b in [(vs_derivative(vs, E, gains, g.goal), vs_derivative_compiled(vs, E, law)),
+                 (vs_derivative(vs[1], E[1], gains, g.goal), vs_derivative_compiled(vs[1], E[1], law))]:
+        assert np.array_equal(a[0], b[0])
+        for x, y in zip(a[1], b[1]):
+            assert x.shape == y.shape and np.array_equal(x, y)

@@ -242,10 +242,20 @@ class VirtualStructureGuidance(Guidance):
         q = attitude_quaternion(nav.attitude)
         desired = self._memo("desired", vs, lambda: desired_states(vs, self.geometry))  # seed A eq. 6
         E = self._formation_error(t, nav, q, desired)  # eqs. 15–17
-        vs_dot, fb = vs_derivative(vs, E, self.gains, self.goal)  # seed A eqs. 8, 12
+        vs_dot, fb = self._vs_law(vs, E, nav.position.shape[-2])  # seed A eqs. 8, 12
         acc = self._memo("acc", np.concatenate([vs, vs_dot], axis=-1), lambda: desired_accelerations(
             vs, vs_dot, self.geometry, centripetal=self.centripetal))  # seed A eq. 7
         return Reference(desired, acc, state_dot=vs_dot, extras={"E": E, "feedback": fb, "vs": vs})
+
+    def _vs_law(self, vs: np.ndarray, E: np.ndarray, n_satellites: int):
+        """vs_derivative (seed A eqs. 8, 12); its compiled twin (the same numbers) in a large
+        swarm, where numpy's cost per call on a 19-vector is a share of the cycle."""
+        from ..sim.vs_kernel import _vs_derivative, vs_derivative_compiled, vs_law_arrays
+        if not swarm_laws.use_compiled(n_satellites, "VS law", _vs_derivative):
+            return vs_derivative(vs, E, self.gains, self.goal)
+        if getattr(self, "_law_arrays", None) is None:
+            self._law_arrays = vs_law_arrays(self.gains, self.goal)
+        return vs_derivative_compiled(vs, E, self._law_arrays)
 
     def _formation_error(self, t: float, nav, q: np.ndarray, desired) -> np.ndarray:
         """E (seed A eqs. 15–17) of the navigation state against the desired states, (…); the

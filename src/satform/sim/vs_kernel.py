@@ -51,6 +51,7 @@ from ..control.tracking_kernel import (
 from . import kernels, plant_kernel
 from .environment_kernels import drop_stale_numba_cache
 from .kernels import normalize_attitude
+from .plant_kernel import PlantConstants
 from .plant_kernel import _derivative as _plant_derivative
 from .plant_kernel import origin_gravities
 
@@ -337,6 +338,31 @@ def evaluate_pipeline(X, N, vs_at, offset, offset_velocity, attitude_offset, rat
 
 
 # --------------------------------------------------------------------------- the Python side
+def vs_law_arrays(gains, goal) -> tuple:
+    """What :func:`_vs_derivative` takes after the state and E, from :class:`VSGains` and the
+    goal: the gains (8, 3, 3) in the order K_R … K_FXI, k_q, k_p, k_a, k_e, m_F, J_F, J_F⁻¹ and
+    the goal state (19,)."""
+    return (np.stack([gains.K_r, gains.K_v, gains.K_Fv, gains.K_omega, gains.K_Fomega, gains.K_xi,
+                      gains.K_xidot, gains.K_Fxi]).astype(float),
+            float(gains.k_q), float(gains.k_p), float(gains.k_a), float(gains.k_e), float(gains.m_F),
+            np.ascontiguousarray(gains.J_F, dtype=float), np.ascontiguousarray(gains.J_F_inv),
+            np.ascontiguousarray(goal.as_state(), dtype=float))
+
+
+def vs_derivative_compiled(vs: np.ndarray, E: np.ndarray, law: tuple):
+    """virtual_structure.vs_derivative (seed A eqs. 8, 12) by the compiled law, for VS states
+    (…, 19) and E (…); ``law`` from :func:`vs_law_arrays`. Returns (vs_dot (…, 19), the
+    FormationFeedback (…, 3, 3))."""
+    from ..control.virtual_structure import FormationFeedback
+    rows_vs = np.ascontiguousarray(vs, dtype=float).reshape(-1, 19)
+    rows_E = np.broadcast_to(np.asarray(E, dtype=float), np.shape(vs)[:-1]).reshape(-1)
+    out, gamma = np.empty_like(rows_vs), np.empty((len(rows_vs), 3, 3, 3))
+    for b in range(len(rows_vs)):
+        _vs_derivative(rows_vs[b], float(rows_E[b]), *law, out[b], gamma[b])
+    lead = np.shape(vs)[:-1]
+    return out.reshape(np.shape(vs)), FormationFeedback(*(gamma[:, k].reshape(lead + (3, 3)) for k in range(3)))
+
+
 class VSPipeline:
     """The compiled continuous pipeline of one :class:`~satform.sim.model.FormationModel`:
     ``derivative(t, y)`` and ``jacobian(t, y)`` for the stiff solver and ``records(times,
@@ -344,9 +370,6 @@ class VSPipeline:
     no reason not to."""
 
     def __init__(self, model):
-        from ..frames import LVLHFrame
-        from .plant_kernel import FORCE_CW, FORCE_TWO_BODY
-
         plant, fsw = model.plant, model.fsw
         self.model = model
         N = self.N = plant.n_satellites
@@ -354,29 +377,19 @@ class VSPipeline:
         self.n_state = plant.state_size + 19  # one run's flat state
         self.batch = tuple(model.initial_state().shape[:-1])  # () or (B,)
         g, c = fsw.guidance, fsw.controller
-        geo, gains = g.geometry, g.gains
+        geo = g.geometry
         self._vs = (np.ascontiguousarray(geo.offset, dtype=float), np.ascontiguousarray(geo.offset_velocity),
                     np.ascontiguousarray(geo.attitude_offset), np.ascontiguousarray(geo.angular_velocity_offset),
-                    np.stack([gains.K_r, gains.K_v, gains.K_Fv, gains.K_omega, gains.K_Fomega, gains.K_xi,
-                              gains.K_xidot, gains.K_Fxi]).astype(float),
-                    float(gains.k_q), float(gains.k_p), float(gains.k_a), float(gains.k_e), float(gains.m_F),
-                    np.ascontiguousarray(gains.J_F, dtype=float), np.ascontiguousarray(gains.J_F_inv),
-                    np.ascontiguousarray(g.goal.as_state()), bool(g.centripetal))
+                    *vs_law_arrays(g.gains, g.goal), bool(g.centripetal))
         design = c.design
         cap = c.max_position_error_m
         self._tracking = (*c.gain_arrays(N), math.inf if cap is None else float(cap),
                           bool(c.cancel_orbital_terms and design.has_orbital_terms))
-        frame = plant.frame
-        rotating = isinstance(frame, LVLHFrame)
-        origin = frame.origin_from_earth(0.0) if frame.has_earth else None
+        k = PlantConstants.of(plant)
         self._plant = (np.ascontiguousarray(plant.mass_kg, dtype=float),
                        np.ascontiguousarray(np.broadcast_to(plant.inertia, (N, 3, 3)), dtype=float),
                        np.ascontiguousarray(np.broadcast_to(plant._inertia_inv, (N, 3, 3)), dtype=float),
-                       rotating, np.array(frame.rate, dtype=float) if rotating else np.zeros(3),
-                       np.zeros(3) if origin is None else np.array(origin, dtype=float), origin is not None,
-                       np.array([FORCE_TWO_BODY if f.type_name == "two_body" else FORCE_CW for f in plant.forces],
-                                dtype=np.int64),
-                       np.array([f.mu for f in plant.forces], dtype=float))
+                       k.rotating, k.w_frame, k.origin, k.has_origin, k.kinds, k.mus)
         self._compile_announced()
 
     def _compile_announced(self) -> None:
