@@ -11,14 +11,26 @@ everything loaded; first − second is what the start cost the run (compiling, o
 the modules imported on first use, the same in both; ``--preload`` imports the result modules —
 xarray, pandas, dask, most of those — beforehand, leaving the kernel's own start and numba's
 one-time set-up of its compiler context).
+
+    python benchmarks/cold_start.py --empty-cache [--baseline-src ../satform-0.1/src] [--rounds 2]
+
+``--empty-cache`` times each scenario as a fresh install would run it: every numba cache empty
+(``NUMBA_CACHE_DIR`` pointed at a new directory), so whatever the scenario needs compiles, not one
+kernel's modules only; then warm (the same directory, now filled). With ``--baseline-src`` the
+same is run for another source tree (``PYTHONPATH``) in the same session, interleaved, for a
+ratio. Wall and CPU seconds of first − second are both printed (CPU is steadier on a shared
+machine).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
+import statistics
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 import satform
@@ -40,12 +52,13 @@ import satform
 name, preload, over = sys.argv[1], sys.argv[2] == "1", sys.argv[3:]
 if preload:  # the run's lazily imported result/xarray stack, so that first - second is the kernel's own start
     import satform.sim.result  # noqa: F401
-walls = []
+walls, cpus = [], []
 for _ in range(2):
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     result = satform.simulate(satform.load_scenario(name, overrides=over))
     walls.append(time.perf_counter() - start)
-print(json.dumps({"walls": walls, "kernel": result.summary["integrator"]["kernel"]}))
+    cpus.append(time.process_time() - cpu)
+print(json.dumps({"walls": walls, "cpus": cpus, "kernel": result.summary["integrator"]["kernel"]}))
 """
 
 
@@ -60,9 +73,9 @@ def clear_cache(modules: list[str]) -> int:
     return count
 
 
-def first_and_again(name: str, overrides: list[str], preload: bool = False) -> dict:
+def first_and_again(name: str, overrides: list[str], preload: bool = False, env: dict | None = None) -> dict:
     out = subprocess.run([sys.executable, "-c", _CHILD, name, "1" if preload else "0", *overrides],
-                         capture_output=True, text=True)
+                         capture_output=True, text=True, env=env, cwd=tempfile.gettempdir())
     if out.returncode != 0:
         raise RuntimeError(out.stderr[-2000:])
     return json.loads(out.stdout.strip().splitlines()[-1])
@@ -75,7 +88,13 @@ def main(argv=None) -> int:
     parser.add_argument("--preload", action="store_true",
                         help="import the result modules (xarray, pandas, dask) before timing, so that the numbers "
                              "are the kernel's compile/load alone, not the first run's other imports")
+    parser.add_argument("--empty-cache", action="store_true",
+                        help="every numba cache empty (a new NUMBA_CACHE_DIR per scenario), as a fresh install")
+    parser.add_argument("--baseline-src", help="with --empty-cache: also time this source tree (PYTHONPATH)")
+    parser.add_argument("--rounds", type=int, default=1, help="with --empty-cache: repetitions (medians)")
     args = parser.parse_args(argv)
+    if args.empty_cache:
+        return _empty_cache(args)
     print(f"{'kernel':14s} {'scenario':18s} {'cold start s':>12s} {'warm start s':>12s} {'files':>6s} {'path':>12s}")
     for kernel in args.only:
         modules, name, overrides = KERNELS[kernel]
@@ -84,6 +103,33 @@ def main(argv=None) -> int:
         warm = first_and_again(name, overrides, args.preload)
         cost = [r["walls"][0] - r["walls"][1] for r in (cold, warm)]
         print(f"{kernel:14s} {name:18s} {cost[0]:12.2f} {cost[1]:12.2f} {removed:6d} {warm['kernel']:>12s}")
+    return 0
+
+
+def _cold_and_warm(name: str, overrides: list[str], src: str | None, preload: bool) -> tuple[float, ...]:
+    """(cold wall, cold CPU, warm wall, warm CPU) s: first − second simulate, a new cache."""
+    with tempfile.TemporaryDirectory(prefix="numba-cache-") as cache:
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+        if src is not None:
+            env["PYTHONPATH"] = str(Path(src).resolve())
+        cold = first_and_again(name, overrides, preload, env)
+        warm = first_and_again(name, overrides, preload, env)
+    return tuple(r[k][0] - r[k][1] for r in (cold, warm) for k in ("walls", "cpus"))
+
+
+def _empty_cache(args) -> int:
+    trees = [("this tree", None)] + ([("baseline", args.baseline_src)] if args.baseline_src else [])
+    print(f"{'scenario':18s} {'tree':10s} {'cold wall s':>11s} {'cold CPU s':>10s} {'warm wall s':>11s} "
+          f"{'warm CPU s':>10s}")
+    for kernel in args.only:
+        _, name, overrides = KERNELS[kernel]
+        results = {label: [] for label, _ in trees}
+        for _ in range(args.rounds):
+            for label, src in trees:  # interleaved
+                results[label].append(_cold_and_warm(name, overrides, src, args.preload))
+        for label, rows in results.items():
+            med = [statistics.median(col) for col in zip(*rows)]
+            print(f"{name:18s} {label:10s} {med[0]:11.2f} {med[1]:10.2f} {med[2]:11.2f} {med[3]:10.2f}")
     return 0
 
 
