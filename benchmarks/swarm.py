@@ -89,7 +89,7 @@ def _print_row(r: dict) -> None:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--n", type=int, nargs="+", default=[1000, 3000, 10000])
     parser.add_argument("--duration", type=float, default=600.0, help="simulated time (s)")
     parser.add_argument("--set", action="append", default=[], help="scenario override, e.g. record_interval_s=30")

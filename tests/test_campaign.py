@@ -296,3 +296,23 @@ def test_cli_campaign_writes_all_outputs(cli, tmp_path):
         assert (tmp_path / name).is_file(), name
     assert list((tmp_path / "figures").glob("hist_*.png"))
     assert "tracking_error_norm_final" in res.text
+
+
+def test_a_per_satellite_metric_of_a_swarm_gets_one_pooled_histogram(tmp_path):
+    """Δv of 40 satellites (columns delta_v_m_s.1 … .40): one figure of all elements, not 40;
+    a 3-element metric keeps one figure per element."""
+    import pandas as pd
+
+    from satform.campaign_outputs import MAX_ELEMENT_FIGURES, aggregate_statistics, histogram_columns, \
+        pooled_groups, write_histograms
+
+    rng = np.random.default_rng(0)
+    table = pd.DataFrame({"run": np.arange(6), "seed": np.arange(6), "error": [None] * 6,
+                          **{f"delta_v_m_s.{k}": rng.random(6) for k in range(1, 41)},
+                          **{f"final_error_m.{k}": rng.random(6) for k in range(1, 4)}})
+    assert 40 > MAX_ELEMENT_FIGURES
+    assert list(pooled_groups(table)) == ["delta_v_m_s"]
+    assert histogram_columns(table) == ["final_error_m.1", "final_error_m.2", "final_error_m.3"]
+    names = sorted(p.name for p in write_histograms(table, aggregate_statistics(table), tmp_path))
+    assert names == ["hist_delta_v_m_s.all.png", "hist_final_error_m.1.png", "hist_final_error_m.2.png",
+                     "hist_final_error_m.3.png"]

@@ -31,10 +31,14 @@ def test_the_ranges_cover_every_satellite_once(monkeypatch):
 def test_the_thread_count_setting_is_checked(monkeypatch):
     monkeypatch.setenv("SATFORM_THREADS", "2")
     assert thread_count() == 2
-    for bad in ("0", "-1", "two", "1.5"):
+    for bad in ("0", "-1", "two", "1.5", "+2", "1_0", "٣"):
         monkeypatch.setenv("SATFORM_THREADS", bad)
-        with pytest.raises(ValueError, match="SATFORM_THREADS must be an integer ≥ 1"):
+        with pytest.raises(ValueError, match="SATFORM_THREADS must be a whole number ≥ 1"):
             thread_count()
+    monkeypatch.setenv("SATFORM_THREADS", " 3 ")
+    assert thread_count() == 3
+    monkeypatch.setenv("SATFORM_THREADS", "  ")
+    assert thread_count() >= 1  # blank: unset
     monkeypatch.delenv("SATFORM_THREADS")
     assert thread_count() >= 1
 
@@ -138,3 +142,22 @@ def test_calls_from_two_threads_at_once_each_finish_their_own_work(monkeypatch):
     for t in threads_:
         t.join()
     assert failures == []
+
+
+def test_a_bad_setting_is_refused_before_a_run_a_campaign_or_the_cli_starts(monkeypatch, tmp_path):
+    """Even a small swarm (never threaded) and before anything is written."""
+    from typer.testing import CliRunner
+
+    from satform import load_scenario, simulate
+    from satform.campaign import CampaignError, run_campaign
+    from satform.cli import app
+
+    monkeypatch.setenv("SATFORM_THREADS", "abc")
+    with pytest.raises(ValueError, match="SATFORM_THREADS"):
+        simulate(load_scenario("attitude-feedback", ["duration_s=1"]))
+    with pytest.raises(CampaignError, match="SATFORM_THREADS"):
+        run_campaign("attitude-feedback", 2, overrides=["duration_s=1"], workers=1, out_dir=tmp_path / "c")
+    assert not (tmp_path / "c").exists()
+    res = CliRunner().invoke(app, ["run", "attitude-feedback", "--set", "duration_s=1", "--out", str(tmp_path / "r")])
+    assert res.exit_code == 2 and "SATFORM_THREADS must be a whole number" in res.output
+    assert not (tmp_path / "r").exists()

@@ -636,6 +636,15 @@ def _check_dask(scheduler: str) -> None:
                             f"is not installed ({err}); install it with: pip install 'satform[dask]'") from None
 
 
+def _check_threads() -> None:
+    """A bad SATFORM_THREADS, refused before any run (each would fail on it, recorded as done)."""
+    from .sim.threads import configured_threads
+    try:
+        configured_threads()
+    except ValueError as exc:
+        raise CampaignError(str(exc)) from None
+
+
 def run_campaign(scenario_name_or_path: str | Path, runs: int, *, overrides: Sequence[str] = (),
                  dispersions: Sequence[str] = (), workers: int | None = None, scheduler: str | None = None,
                  out_dir: str | Path, batch_size: int | None = None,
@@ -682,6 +691,7 @@ def run_campaign(scenario_name_or_path: str | Path, runs: int, *, overrides: Seq
     workers = _default_workers() if workers is None else workers
     if workers < 1:
         raise CampaignError(f"--workers: must be ≥ 1, got {workers}")
+    _check_threads()
     if scheduler is not None:
         _check_dask(scheduler)
     out = check_campaign_dir(out_dir)  # before planning (which builds every dispersed run)

@@ -157,15 +157,33 @@ def aggregate_statistics(table: pd.DataFrame) -> dict:
 
 
 # ------------------------------------------------------------------ figures
-def histogram_columns(table: pd.DataFrame) -> list[str]:
-    """Numeric columns with at least two distinct finite values (constants get no figure)."""
-    out = []
+#: A per-satellite metric (columns ``name.1`` … ``name.K``) with more elements than this gets one
+#: figure of its elements pooled, not one per satellite (a swarm's Δv: thousands of figures).
+MAX_ELEMENT_FIGURES = 12
+
+
+def _varies(table: pd.DataFrame, columns: list[str]) -> bool:
+    v = table[columns].to_numpy(dtype=float).ravel()
+    v = v[np.isfinite(v)]
+    return bool(v.size and v.max() > v.min())
+
+
+def pooled_groups(table: pd.DataFrame) -> dict[str, list[str]]:
+    """Per-satellite metrics of more than :data:`MAX_ELEMENT_FIGURES` elements: base name →
+    its element columns (numeric, in order)."""
+    groups: dict[str, list[str]] = {}
     for c in _stat_columns(table):
-        v = table[c].to_numpy(dtype=float)
-        v = v[np.isfinite(v)]
-        if v.size and v.max() > v.min():
-            out.append(c)
-    return out
+        base, _, last = c.rpartition(".")
+        if base and last.isdigit():
+            groups.setdefault(base, []).append(c)
+    return {b: cols for b, cols in groups.items() if len(cols) > MAX_ELEMENT_FIGURES}
+
+
+def histogram_columns(table: pd.DataFrame) -> list[str]:
+    """Numeric columns with at least two distinct finite values (constants get no figure),
+    leaving out the elements of :func:`pooled_groups` (they get one figure each group)."""
+    pooled = {c for cols in pooled_groups(table).values() for c in cols}
+    return [c for c in _stat_columns(table) if c not in pooled and _varies(table, [c])]
 
 
 def _figure_name(column: str) -> str:
@@ -186,7 +204,9 @@ def metric_unit(column: str) -> str:
     return "1"
 
 
-def _histogram(values: np.ndarray, column: str, stats: dict):
+def _histogram(values: np.ndarray, column: str, stats: dict, pooled: int | None = None):
+    """A histogram of one metric over the runs, or (``pooled``: its number of elements) of a
+    per-satellite metric's elements over runs and satellites together."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -197,9 +217,11 @@ def _histogram(values: np.ndarray, column: str, stats: dict):
     ax.hist(finite, bins=int(np.clip(round(math.sqrt(finite.size)), 5, 40)), color="#4c72b0", alpha=0.85)
     for key, style in (("p5", ":"), ("median", "-"), ("p95", ":")):
         ax.axvline(stats[key], color="#c44e52", linestyle=style, linewidth=1.2, label=f"{key} {stats[key]:.4g}")
-    missing = f" ({stats['n_missing']} runs without a value)" if stats["n_missing"] else ""
-    ax.set_title(column + missing, fontsize=9)
-    ax.set_ylabel("runs")
+    what = "runs" if pooled is None else "values"
+    missing = f" ({stats['n_missing']} {what} without a value)" if stats["n_missing"] else ""
+    title = column if pooled is None else f"{column}: all {pooled} elements of every run"
+    ax.set_title(title + missing, fontsize=9)
+    ax.set_ylabel("runs" if pooled is None else "runs × elements")
     ax.set_xlabel(f"{column} [{metric_unit(column)}]")
     ax.ticklabel_format(axis="x", style="sci", scilimits=(-3, 4), useOffset=False)
     ax.legend(fontsize=7)
@@ -213,10 +235,15 @@ def write_histograms(table: pd.DataFrame, aggregate: dict, figures_dir: Path) ->
     if "sweep" in aggregate:
         columns = [c for c in histogram_columns(table) if not c.startswith(DISPERSED_PREFIX)]
         return write_sweep_figures(aggregate["sweep"], columns, figures_dir, metric_unit)
+    figures = [(c, table[c].to_numpy(dtype=float), aggregate["metrics"][c], None) for c in histogram_columns(table)]
+    for base, cols in pooled_groups(table).items():
+        if _varies(table, cols):
+            values = table[cols].to_numpy(dtype=float).ravel()
+            figures.append((base, values, _stats(values), len(cols)))
     paths = []
-    for column in histogram_columns(table):
-        fig = _histogram(table[column].to_numpy(dtype=float), column, aggregate["metrics"][column])
-        path = Path(figures_dir) / _figure_name(column)
+    for column, values, stats, pooled in figures:
+        fig = _histogram(values, column, stats, pooled)
+        path = Path(figures_dir) / _figure_name(column if pooled is None else column + ".all")
         atomic_write(path, lambda p, fig=fig: fig.savefig(p, format="png"))
         paths.append(path)
     return paths

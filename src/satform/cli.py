@@ -40,6 +40,12 @@ def _print_version(value: bool) -> None:
 def _main(version: bool = typer.Option(False, "--version", callback=_print_version, is_eager=True, metavar="",
                                        help="print the satform version and exit")) -> None:
     """Simulate and control satellite formations."""
+    from .sim.threads import configured_threads
+    try:
+        configured_threads()
+    except ValueError as exc:  # before any command reads or writes anything
+        Console(stderr=True).print(f"error: {exc}", highlight=False, markup=False)
+        raise typer.Exit(2) from None
 
 
 console = Console(stderr=True)

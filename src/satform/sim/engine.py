@@ -300,6 +300,8 @@ def run_model(model, duration_s: float, *, integrator: RK4 | Stiff, record_inter
     if not (duration_s > 0 and math.isfinite(duration_s)):
         raise ValueError(f"duration_s must be a positive finite number, got {duration_s}")
     from ..control import swarm_laws
+    from .threads import configured_threads
+    configured_threads()  # a bad SATFORM_THREADS is refused before the run, not at its first large kernel
 
     with swarm_laws.enabled(compiled and integrator.compiled):
         trajectory = _run(model, duration_s, integrator, record_interval_s, progress, compiled)

@@ -10,9 +10,13 @@ count (to the bit: ``tests/test_threads.py``).
 Threads are used from :data:`PARALLEL_MIN_N` satellites (below it a hand-off to a thread costs
 more than it saves). The count is every core of the process's CPU affinity, except:
 
-- ``SATFORM_THREADS=K`` in the environment sets it (an integer ≥ 1);
-- a process started by ``multiprocessing`` — a campaign's or a tune's worker, a Dask worker —
-  uses one, since its siblings already occupy the other cores.
+- ``SATFORM_THREADS=K`` in the environment sets it (a whole number ≥ 1), in every process —
+  workers included: with W workers a campaign then uses W·K threads;
+- else a process started by ``multiprocessing`` — a campaign's or a tune's worker, a Dask
+  worker — uses one, since its siblings already occupy the other cores.
+
+A kernel call shares its satellites among at most one thread per 1,000 satellites.
+The setting is checked before a run, a campaign or a tune starts (:func:`configured_threads`).
 """
 
 from __future__ import annotations
@@ -21,7 +25,7 @@ import os
 import queue
 import threading
 
-__all__ = ["PARALLEL_MIN_N", "over_satellites", "thread_count"]
+__all__ = ["PARALLEL_MIN_N", "configured_threads", "over_satellites", "thread_count"]
 
 #: Satellites from which a kernel's satellites are shared among threads.
 PARALLEL_MIN_N = 2000
@@ -31,16 +35,23 @@ _lock = threading.Lock()
 _dispatch = threading.Lock()  # one call at a time shares the helpers; a concurrent one runs alone
 
 
+def configured_threads() -> int | None:
+    """``SATFORM_THREADS`` as a count (None where it is unset or blank); a ValueError naming the
+    variable and the rule where it is anything but a whole number ≥ 1 in decimal digits."""
+    env = os.environ.get("SATFORM_THREADS")
+    if env is None or not env.strip():
+        return None
+    text = env.strip()
+    if not (text.isascii() and text.isdigit()) or int(text) < 1:
+        raise ValueError(f"SATFORM_THREADS must be a whole number ≥ 1 (threads per simulation; unset: every core, "
+                         f"one in a campaign's or tune's worker), got {env!r}")
+    return int(text)
+
+
 def thread_count() -> int:
     """Threads for one kernel call (≥ 1); see the module docstring."""
-    env = os.environ.get("SATFORM_THREADS")
-    if env is not None and env.strip():
-        try:
-            count = int(env)
-        except ValueError:
-            count = 0
-        if count < 1:
-            raise ValueError(f"SATFORM_THREADS must be an integer ≥ 1, got {env!r}")
+    count = configured_threads()
+    if count is not None:
         return count
     import multiprocessing
     if multiprocessing.parent_process() is not None:

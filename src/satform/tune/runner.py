@@ -527,10 +527,11 @@ def run_tune(scenario: str | Path, *, params: Sequence[str], objectives: Sequenc
     start = time.perf_counter()
     if budget < 1:
         raise TuneError(f"--budget: at least 1 trial, got {budget}")
-    from ..campaign import _default_workers
+    from ..campaign import _check_threads, _default_workers
     workers = _default_workers() if workers is None else workers
     if workers < 1:
         raise TuneError(f"--workers: must be ≥ 1, got {workers}")
+    _check_threads()
     inputs = make_inputs(scenario, params, objectives, constraints, seeds=seeds, statistic=statistic,
                          overrides=overrides, dispersions=dispersions, sampler=sampler, seed=seed)
     out = check_tune_dir(out_dir)
