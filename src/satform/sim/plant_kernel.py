@@ -123,9 +123,8 @@ def _natural(p0, p1, p2, v0, v1, v2, rotating, w_frame, origin, has_origin, kind
     return a0, a1, a2, any_acc
 
 
-@njit(cache=True)
-def _derivative(y, A, mass, J, Jinv, rotating, w_frame, origin, has_origin, kinds, mus, g0s,
-                force, force_is_body, tau, dy):
+def _derivative_source(y, A, mass, J, Jinv, rotating, w_frame, origin, has_origin, kinds, mus, g0s,
+                       force, force_is_body, tau, dy):
     """dy/dt of one satellite's state y = [r (3), v (3), attitude (A), ω (3)] with a held force
     (frame axes, or body axes when ``force_is_body``) and body torque; mirrors Plant.derivative
     in an inertial frame or a constant-rate one (a circular orbit's LVLH)."""
@@ -169,6 +168,12 @@ def _derivative(y, A, mass, J, Jinv, rotating, w_frame, origin, has_origin, kind
     attitude_kinematics(y, ia, A, b0, b1, b2, dy)
 
 
+#: The derivative as a call (the VS pipeline's, compiled once), and inlined into the one call site
+#: of :func:`advance_pieces`' stage loop (about a fifth faster there; compiled inside it).
+_derivative = njit(cache=True)(_derivative_source)
+_derivative_inlined = njit(cache=True, inline="always")(_derivative_source)
+
+
 @njit(cache=True, nogil=True)
 def advance_pieces(x, N, A, mass, J, Jinv, rotating, w_frame, origin, has_origin, kinds, mus,
                    piece_h, piece_out, forces, force_is_body, torques, i0, i1):
@@ -198,8 +203,8 @@ def advance_pieces(x, N, A, mass, J, Jinv, rotating, w_frame, origin, has_origin
                 for j in range(m):
                     tmp[j] = y[j]
                 for s in range(4):  # the classical stages
-                    _derivative(tmp, A, mass[i], J[i], Jinv[i], rotating, w_frame, origin, has_origin, kinds, mus,
-                                g0s, f, body, tau, ks[s])
+                    _derivative_inlined(tmp, A, mass[i], J[i], Jinv[i], rotating, w_frame, origin, has_origin,
+                                        kinds, mus, g0s, f, body, tau, ks[s])
                     if s < 3:
                         c = h if s == 2 else 0.5 * h
                         for j in range(m):
