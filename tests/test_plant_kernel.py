@@ -159,3 +159,28 @@ class Push(ForceModel):
 
     def acceleration(self, t, s):
         return np.full(s.position.shape, 1e-4)
+
+
+def test_the_compiled_feed_forward_is_the_design_models_numpy_one_to_the_bit():
+    """PlantConstants.natural_acceleration (a large swarm's design-model feed-forward) against
+    Plant.natural_acceleration, batched, on an orbit's LVLH frame; a frame without a plant form
+    (non-rotating axes moving with the orbit) keeps numpy."""
+    from satform import load_scenario
+    from satform.dynamics.plant import PlantState
+    from satform.scenario.build import build
+    from satform.sim.plant_kernel import PlantConstants
+
+    design = build(load_scenario("swarm-reconfig", ["n_satellites=80"])).model.fsw.controller.design
+    assert PlantConstants.refuses(design.model) is None and design._plant_constants is not None
+    rng = np.random.default_rng(2)
+    shape = (3, 80, 3)
+    nav = PlantState(rng.normal(0.0, 30.0, shape), rng.normal(0.0, 0.1, shape),
+                     np.broadcast_to([0.0, 0.0, 0.0, 1.0], (3, 80, 4)), np.zeros(shape))
+    from satform.control import swarm_laws
+    expected = design.model.natural_acceleration(0.0, nav)
+    with swarm_laws.enabled(True):
+        got = design.natural_acceleration(0.0, nav)  # 80 > 64: the compiled law
+        assert "design model's feed-forward" in swarm_laws.used()
+    assert got.shape == expected.shape and np.array_equal(got, expected)
+    inertial = build(load_scenario("swarm-reconfig", ["n_satellites=80", "reference_frame=inertial"]))
+    assert inertial.model.fsw.controller.design._plant_constants is None
