@@ -24,7 +24,7 @@ t0 = time.perf_counter()
 from satform.control import sync_kernel
 t1 = time.perf_counter()
 seconds = sync_kernel.warm_up()
-hits = sum(sync_kernel.attitude_sync_rk4.stats.cache_hits.values())
+hits = sum(sum(sync_kernel.entry_point(g).stats.cache_hits.values()) for g in (True, False))
 print(json.dumps({"import_s": t1 - t0, "kernel_s": seconds, "cache_hits": hits}))
 """
 

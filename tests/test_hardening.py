@@ -262,7 +262,7 @@ def test_the_first_compilation_is_announced(monkeypatch, caplog):
     import logging
 
     import satform.sim.compiled as compiled
-    monkeypatch.setattr(compiled, "will_compile", lambda kernel: True)
+    monkeypatch.setattr(compiled, "will_compile", lambda kernel, model: True)
     with caplog.at_level(logging.INFO, logger="satform"):
         satform.simulate(load_scenario("tumbling", ["duration_s=1"]))
     messages = [r.getMessage() for r in caplog.records]

@@ -25,6 +25,8 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from ..sim.jit import inner
+
 __all__ = ["NeighbourList", "close_pairs", "nearest_pair"]
 
 #: Cells per axis beyond which the flat cell index could overflow int64 (the caller falls back).
@@ -129,7 +131,7 @@ def _counting_sort(key, cells):
     return order, start[:cells], start[1:]
 
 
-@njit(cache=True)
+@inner
 def _cells_ahead():
     """The 13 neighbouring cell offsets (13, 3) "ahead" of a cell in flat-index order: with the
     13 behind, each neighbouring pair of cells is visited once."""
@@ -145,7 +147,7 @@ def _cells_ahead():
     return ahead
 
 
-@njit(cache=True)
+@inner
 def _slot_of(k, mask):
     """The first hash-table slot of cell key k (Fibonacci hashing)."""
     return int((np.uint64(k) * np.uint64(11400714819323198485)) >> np.uint64(32)) & mask
@@ -179,7 +181,7 @@ def _cell_table(sorted_keys):
     return table_key, table_start, table_stop
 
 
-@njit(cache=True)
+@inner
 def _lookup(table_key, mask, k):
     """The slot of cell k in the table, or −1 where the cell is empty."""
     slot = _slot_of(k, mask)

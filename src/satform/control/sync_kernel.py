@@ -33,18 +33,26 @@ import math
 from typing import NamedTuple
 
 import numpy as np
-from numba import literally, njit
+from numba import njit
 
 from ..attitude import quat_from_mrp
 from ..sim import environment_kernels as envk
 from ..sim import kernels
-from ..sim.kernels import _chunks, _is_finite, _mrp_error, _mrp_from_quat_into, _n_records, normalize_attitude
+from ..sim.jit import inner, kernel_array
+from ..sim.kernels import (
+    _chunks,
+    _is_finite,
+    _mrp_error,
+    _mrp_from_quat_into,
+    _n_records,
+    normalize_attitude,
+)
 from .attitude_sync import _NEAR, advance_k_omega
 
 envk.drop_stale_numba_cache(__file__, [kernels.__file__, envk.__file__])
 
 __all__ = ["LAW_ADAPTIVE", "LAW_PD", "SATURATION", "SyncLawArrays", "advance_gain", "sample_law",
-           "attitude_sync_rk4", "run_attitude_sync", "warm_up"]
+           "attitude_sync_rk4", "entry_point", "run_attitude_sync", "warm_up"]
 
 LAW_ADAPTIVE = 0  # seed B eqs. 19–21 with the eq. 58 gain
 LAW_PD = 1  # seed B §8 baseline, fixed gains
@@ -107,14 +115,14 @@ class SyncLawArrays(NamedTuple):
 
 
 # --------------------------------------------------------------------------- the k_ω step (eq. 58)
-@njit(cache=True, error_model="numpy")
+@inner(error_model="numpy")
 def _floor_integral_closed(delta, r, c):
     """∫_0^δ s²/((2rs + c)(2s + 1)) ds in closed form; mirrors attitude_sync._floor_integral_closed."""
     big = (c / r) * (c / r) * math.log1p(2.0 * r * delta / c) if c > 0 else 0.0
     return delta / (4.0 * r) + (big - math.log1p(2.0 * delta)) / (8.0 * (r - c))
 
 
-@njit(cache=True, error_model="numpy")
+@inner(error_model="numpy")
 def _time_to_floor(delta, r, c, eps):
     """τ(δ) = 64 ε ∫_0^δ …, s, interpolated in r across r = c; mirrors attitude_sync._time_to_floor."""
     if abs(r - c) <= _NEAR * max(r, c):
@@ -125,7 +133,7 @@ def _time_to_floor(delta, r, c, eps):
     return 64.0 * eps * _floor_integral_closed(delta, r, c)
 
 
-@njit(cache=True, error_model="numpy")
+@inner(error_model="numpy")
 def _floor(n_q, eps, lam):
     """h = 1.5 + (ε λ/4)(3 + 4 n_q + 3 n_q²) (seed B eq. 50); mirrors attitude_sync.h_floor."""
     return 1.5 + 0.25 * eps * lam * (3.0 + 4.0 * n_q + 3.0 * (n_q * n_q))
@@ -181,7 +189,7 @@ def advance_gain(k, dt, n_q, n_w, eps, lam, c):
 
 
 # --------------------------------------------------------------------------- the sampled law
-@njit(cache=True, error_model="numpy")
+@inner(error_model="numpy")
 def _measure(y, ia, A, law, noise, i, mrp_m, w_m):
     """Satellite i's sensors (seed B §4): σ^m = shadow(σ + σ_q n_q), ω^m = ω + σ_ω n_ω, with
     ``noise`` (2, N, 3) this sample's standard normals of its run; the true values without sensors."""
@@ -200,7 +208,7 @@ def _measure(y, ia, A, law, noise, i, mrp_m, w_m):
         normalize_attitude(mrp_m, 0, 3)  # shadow set, |σ^m| ≤ 1
 
 
-@njit(cache=True, error_model="numpy")
+@inner(error_model="numpy")
 def _torque(i, e_q, e_w, k_w, law, u):
     """u_i = −k_ωi e_ωi − k_q (e_qi + Σ_j a_ij (e_qi − e_qj)) (seed B eqs. 19–21; §8 with e_ω = ω^m),
     then the saturation; mirrors attitude_sync.sync_torque and saturate."""
@@ -221,12 +229,12 @@ def _torque(i, e_q, e_w, k_w, law, u):
             u[j] = u[j] / max(ratio, 1.0)
 
 
-@njit(cache=True, error_model="numpy")
+@inner(error_model="numpy")
 def _norm3(v):
     return math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
 
 
-@njit(cache=True, error_model="numpy")
+@inner(error_model="numpy")
 def sample_law(Y, ia, A, law, noise, first, k_w, k_used, u, mrp_m, w_m, e_q, e_w):
     """One sample of every satellite of one run, in place (AttitudeSyncFlightSoftware.sample).
 
@@ -271,7 +279,7 @@ def sample_law(Y, ia, A, law, noise, first, k_w, k_used, u, mrp_m, w_m, e_q, e_w
 
 
 # --------------------------------------------------------------------------- the kernel
-@njit(cache=True, error_model="numpy")
+@inner(error_model="numpy")
 def _record(Y, k_w, u, mrp_m, w_m, r, b, rec_y, rec_u, rec_mrp, rec_w, rec_k):
     for i in range(Y.shape[0]):
         for j in range(Y.shape[1]):
@@ -281,7 +289,7 @@ def _record(Y, k_w, u, mrp_m, w_m, r, b, rec_y, rec_u, rec_mrp, rec_w, rec_k):
         rec_k[r, b, i] = k_w[i]
 
 
-@njit(cache=True, error_model="numpy")
+@inner(error_model="numpy")
 def _all_finite(Y):
     for i in range(Y.shape[0]):
         if not _is_finite(Y[i]):
@@ -289,10 +297,10 @@ def _all_finite(Y):
     return True
 
 
-@njit(cache=True, error_model="numpy")
-def attitude_sync_rk4(state, law, env, gravity_gradient, inertia, inertia_inv, k_w, u, mrp_m, w_m, k_used, normals,
-                      h, n_steps, k_begin, k_end, record_every, sample_every,
-                      rec_y, rec_u, rec_mrp, rec_w, rec_k, bad_step):
+@inner(error_model="numpy")
+def _advance_runs(state, law, env, gravity_gradient, inertia, inertia_inv, k_w, u, mrp_m, w_m, k_used, normals,
+                  h, n_steps, k_begin, k_end, record_every, sample_every,
+                  rec_y, rec_u, rec_mrp, rec_w, rec_k, bad_step):
     """Advance every run over steps ``k_begin ≤ k < k_end`` (and sample/record at ``k = n_steps``
     when ``k_end > n_steps``), in place.
 
@@ -303,9 +311,10 @@ def attitude_sync_rk4(state, law, env, gravity_gradient, inertia, inertia_inv, k
         inertial frame, ω in body axes; updated in place.
     law : SyncLawArrays
     env : satform.sim.environment_kernels.EnvironmentArrays
-    gravity_gradient : bool
-        ``env.gravity_gradient``, compiled in as a constant (numba.literally): a switch tested
-        at run time around the stage-torque calls costs more than the torque.
+    gravity_gradient : Literal[bool]
+        ``env.gravity_gradient``, a constant of the entry point that calls this (numba prunes the
+        branch it rules out): a switch tested at run time around the stage-torque calls costs
+        more than the torque.
     inertia, inertia_inv : ndarray, shape (N, 3, 3)
         J (kg·m²) and J⁻¹, body axes.
     k_w : ndarray, shape (B, N)
@@ -326,7 +335,6 @@ def attitude_sync_rk4(state, law, env, gravity_gradient, inertia, inertia_inv, k
     bad_step : ndarray, shape (B,), int64
         Set to the step after which a run's state was non-finite (−1: never); that run stops.
     """
-    literally(gravity_gradient)
     B, N, m = state.shape
     ia, A = 6, m - 9
     ks, tmp, tau = np.empty((4, m)), np.empty(m), np.empty(3)
@@ -355,6 +363,34 @@ def attitude_sync_rk4(state, law, env, gravity_gradient, inertia, inertia_inv, k
             if (k % 64 == 0 or k == n_steps - 1) and not _all_finite(Y):
                 bad_step[b] = k + 1
                 break
+
+
+# The two entry points, one per value of env.gravity_gradient, each compiled only where it runs.
+# (numba.literally in one entry point retyped it up to the literal on every call: ~0.1 s a call.)
+@njit(cache=True, error_model="numpy")
+def _with_gravity_gradient(state, law, env, inertia, inertia_inv, k_w, u, mrp_m, w_m, k_used, normals, h, n_steps,
+                           k_begin, k_end, record_every, sample_every, rec_y, rec_u, rec_mrp, rec_w, rec_k, bad_step):
+    _advance_runs(state, law, env, True, inertia, inertia_inv, k_w, u, mrp_m, w_m, k_used, normals, h, n_steps,
+                  k_begin, k_end, record_every, sample_every, rec_y, rec_u, rec_mrp, rec_w, rec_k, bad_step)
+
+
+@njit(cache=True, error_model="numpy")
+def _without_gravity_gradient(state, law, env, inertia, inertia_inv, k_w, u, mrp_m, w_m, k_used, normals, h,
+                              n_steps, k_begin, k_end, record_every, sample_every, rec_y, rec_u, rec_mrp, rec_w, rec_k,
+                              bad_step):
+    _advance_runs(state, law, env, False, inertia, inertia_inv, k_w, u, mrp_m, w_m, k_used, normals, h, n_steps,
+                  k_begin, k_end, record_every, sample_every, rec_y, rec_u, rec_mrp, rec_w, rec_k, bad_step)
+
+
+def entry_point(gravity_gradient: bool):
+    """The compiled kernel for runs with (True) or without the gravity-gradient torque."""
+    return _with_gravity_gradient if gravity_gradient else _without_gravity_gradient
+
+
+def attitude_sync_rk4(state, law, env, gravity_gradient: bool, *args) -> None:
+    """Advance every run over a range of steps in place (:func:`_advance_runs` documents the
+    arguments), through the entry point compiled for ``gravity_gradient`` (``env.gravity_gradient``)."""
+    entry_point(bool(gravity_gradient))(state, law, env, *args)
 
 
 # --------------------------------------------------------------------------- driver
@@ -431,7 +467,7 @@ def run_attitude_sync(plant, env, x0: np.ndarray, duration_s: float, step_s: flo
     T = _n_records(n_steps, record_every)
     rec = (np.empty((T, B, N, m)),) + tuple(np.empty((T, B, N, 3)) for _ in range(3)) + (np.empty((T, B, N)),)
     bad = np.full(B, -1, dtype=np.int64)
-    J, Jinv = (np.ascontiguousarray(a, dtype=float) for a in (plant.inertia, plant._inertia_inv))
+    J, Jinv = kernel_array(plant.inertia), kernel_array(plant._inertia_inv)
     for k0, k1 in _step_ranges(n_steps, record_every, sample_every, progress, B * N):
         normals = _normals(noise, k0, min(k1, n_steps + 1), sample_every, B, N)
         attitude_sync_rk4(state, law, env, env.gravity_gradient, J, Jinv, *mem, normals, float(step_s), n_steps,

@@ -17,11 +17,12 @@ from numba import njit
 
 from ..sim import plant_kernel
 from ..sim.environment_kernels import drop_stale_numba_cache
+from ..sim.jit import inner
 from ..sim.plant_kernel import _rotate
 
 drop_stale_numba_cache(__file__, [plant_kernel.__file__])  # numba checks only this file's own source
 
-@njit(cache=True)
+@inner
 def quat_matrix(x, y, z, w, R):
     """R(q) into R (3, 3); mirrors attitude.quat_to_matrix."""
     xx, yy, zz = x * x, y * y, z * z
@@ -32,14 +33,14 @@ def quat_matrix(x, y, z, w, R):
     R[2, 0], R[2, 1], R[2, 2] = 2 * (xz - wy), 2 * (yz + wx), 1 - 2 * (xx + yy)
 
 
-@njit(cache=True)
+@inner
 def mv(M, v, out):
     """M v into out (3,)."""
     for r in range(3):
         out[r] = M[r, 0] * v[0] + M[r, 1] * v[1] + M[r, 2] * v[2]
 
 
-@njit(cache=True)
+@inner
 def mtv(M, v, out):
     """Mᵀ v into out (3,)."""
     for r in range(3):
@@ -60,7 +61,7 @@ def rotate_in_body_rows(force, attitude, rotation, out, r0, r1):
         mv(R, turned, out[r])
 
 
-@njit(cache=True)
+@inner
 def cross3(a, b, out):
     """a × b into out (3,); mirrors attitude.cross."""
     out[0] = a[1] * b[2] - a[2] * b[1]
@@ -68,7 +69,7 @@ def cross3(a, b, out):
     out[2] = a[0] * b[1] - a[1] * b[0]
 
 
-@njit(cache=True)
+@inner
 def quat_product(p, q, out):
     """p ⊗ q into out (4,) (Hamilton, scalar-last); mirrors attitude.quat_multiply."""
     c0 = p[1] * q[2] - p[2] * q[1]
@@ -80,7 +81,7 @@ def quat_product(p, q, out):
     out[3] = p[3] * q[3] - (p[0] * q[0] + p[1] * q[1] + p[2] * q[2])
 
 
-@njit(cache=True)
+@inner
 def error_quaternion(q, qd, out):
     """q* ⊗ q^d with its scalar part ≥ 0 into out (4,) (seed A eq. 14); mirrors
     control.tracking.error_quaternion."""
@@ -97,7 +98,7 @@ def error_quaternion(q, qd, out):
             out[j] = -out[j]
 
 
-@njit(cache=True)
+@inner
 def rotate_conj(q, v, out):
     """R(q)ᵀ v into out (3,): attitude.quat_rotate of q's conjugate."""
     out[0], out[1], out[2] = _rotate(-q[0], -q[1], -q[2], q[3], v[0], v[1], v[2])
@@ -111,7 +112,7 @@ def rotate_conj_rows(attitude, v, out, r0, r1):
         rotate_conj(attitude[r], v[r], out[r])
 
 
-@njit(cache=True)
+@inner
 def relative_rate(q, w, rotating, w_frame, out):
     """ω_BO = ω − R(q)ᵀ ω_frame (body axes) into out; mirrors DesignModel.relative_rate."""
     if rotating:
@@ -200,7 +201,7 @@ def tracking_commands(n, position, velocity, attitude, angular_velocity, desired
             torque[r, j] = tau[j]
 
 
-@njit(cache=True)
+@inner
 def formation_errors(n, position, velocity, attitude, angular_velocity, desired_position, desired_velocity,
                      desired_attitude, desired_rate, rotating, w_frame, E):
     """The formation error E of seed A eqs. 15–17 of each of M formations into E (M,), the rows
@@ -245,7 +246,7 @@ def formation_error_terms(position, velocity, attitude, angular_velocity, desire
             eq + sq_distance(w_rel, w_dB)
 
 
-@njit(cache=True)
+@inner
 def sq_distance(a, b):
     """‖a − b‖² of two 3-vectors."""
     d0, d1, d2 = a[0] - b[0], a[1] - b[1], a[2] - b[2]

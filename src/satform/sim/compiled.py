@@ -41,17 +41,19 @@ __all__ = ["KERNELS", "choose", "frame_forms", "warm_up_scenario", "sync_law_arr
 log = logging.getLogger("satform")
 
 
-def _dispatcher(kernel):
+def _dispatcher(kernel, model):
     if kernel.name == "rigid_bodies":
         from . import kernels
         return kernels.rigid_body_rk4
     from ..control import sync_kernel
-    return sync_kernel.attitude_sync_rk4
+    from ..dynamics.torques import GravityGradient
+    return sync_kernel.entry_point(_one(model.plant.torques, GravityGradient) is not None)
 
 
-def will_compile(kernel) -> bool:
-    """Whether running ``kernel`` compiles it (not in this process yet, nor in numba's cache)."""
-    return dispatcher_will_compile(_dispatcher(kernel))
+def will_compile(kernel, model) -> bool:
+    """Whether running ``kernel`` on ``model`` compiles it (not in this process yet, nor in
+    numba's cache)."""
+    return dispatcher_will_compile(_dispatcher(kernel, model))
 
 
 def dispatcher_will_compile(fn) -> bool:
@@ -72,7 +74,7 @@ def dispatcher_will_compile(fn) -> bool:
 def run_kernel(kernel, model, *args):
     """``kernel.run(model, *args)``, saying (log level INFO, logger "satform") when it compiles the
     kernel first — once per machine — and how long that took."""
-    compiling = will_compile(kernel)
+    compiling = will_compile(kernel, model)
     if compiling:
         log.info("compiling the numba kernel %r (the first run on this machine does it once; later runs load it)…",
                  kernel.name)

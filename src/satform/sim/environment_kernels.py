@@ -29,6 +29,7 @@ import numpy as np
 from numba import njit
 
 from . import kernels
+from .jit import inner
 from .kernels import _derivative, normalize_attitude
 
 __all__ = ["drop_stale_numba_cache", "EnvironmentArrays", "environment_arrays", "quaternion_of",
@@ -122,7 +123,7 @@ def environment_arrays(n: int, batch: int, gravity_gradient=None, disturbance=No
 # gradient on/off) tested inside the helpers rather than around their calls, math.pow rather than
 # ** (numba's float power can raise), and one call per step for all satellites of a run
 # (:func:`rk4_step_satellites`) rather than one per satellite.
-@njit(cache=True, error_model="numpy")
+@inner(error_model="numpy")
 def quaternion_of(y, ia, A):
     """The attitude of state ``y`` as a unit quaternion, a 4-tuple (scalar last): y[ia:ia+4], or
     ``[2σ, 1 − σ²]/(1 + σ²)`` of the MRP y[ia:ia+3]; mirrors PlantState.quaternion."""
@@ -157,7 +158,7 @@ def _disturbance(constant, amplitudes, frequencies, phases, b, i, t, dist, s):
         dist[i, s, j] = constant[i, j] + total
 
 
-@njit(cache=True, error_model="numpy")
+@inner(error_model="numpy")
 def stage_environment(env, gravity_gradient, b, t, h, t_end, r0s, dist):
     """What the environment torques of run b need at the RK4 stage times t, t + h/2, t + h.
 
@@ -237,7 +238,7 @@ def _stage_torque(y, ia, A, J, u, gravity_gradient, mu, r0s, dist, s, tau):
     tau[2] = u[2] + (g2 + dist[s, 2])
 
 
-@njit(cache=True, error_model="numpy")
+@inner(error_model="numpy")
 def rk4_step_satellites(Y, h, ia, A, inertia, inertia_inv, U, gravity_gradient, mu, r0s, dist, ks, tmp, tau):
     """One classical RK4 step of every satellite of one run in place, control torques held,
     environment torques at each stage; mirrors engine._run_rk4 with Plant.derivative and

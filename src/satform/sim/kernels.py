@@ -27,6 +27,7 @@ import numpy as np
 from numba import njit
 
 from ..attitude import quat_from_mrp
+from .jit import inner, kernel_array
 
 __all__ = ["LAW_NONE", "LAW_MRP_FEEDBACK", "MRPFeedbackLaw", "run_rigid_bodies",
            "rigid_body_rk4", "warm_up"]
@@ -47,7 +48,7 @@ class MRPFeedbackLaw:
 
 
 # --------------------------------------------------------------------------- per-satellite pieces
-@njit(cache=True)
+@inner
 def _derivative(y, ia, A, J, Jinv, tau, dy):
     """dy/dt of one satellite's state y = [r (3), v (3), attitude (A), ω (3)], free translation
     with no force, Euler's equation with body torque ``tau``; mirrors Plant.derivative."""
@@ -87,7 +88,7 @@ def attitude_kinematics(y, ia, A, w0, w1, w2, dy):
         dy[ia + 2] = 0.25 * ((1.0 - n2) * w2 + 2.0 * c2 + 2.0 * sw * a2)
 
 
-@njit(cache=True)
+@inner
 def normalize_attitude(y, ia, A):
     """Unit quaternion, or the MRP shadow set (|σ| ≤ 1), in place; mirrors Plant.normalize."""
     if A == 4:
@@ -101,7 +102,7 @@ def normalize_attitude(y, ia, A):
                 y[ia + j] = -y[ia + j] / max(n2, 1e-300)
 
 
-@njit(cache=True)
+@inner
 def _rk4_step(y, h, ia, A, J, Jinv, tau, k1, k2, k3, k4, tmp):
     """One classical RK4 step of length h in place, torque held; mirrors engine._run_rk4."""
     m = y.shape[0]
@@ -121,7 +122,7 @@ def _rk4_step(y, h, ia, A, J, Jinv, tau, k1, k2, k3, k4, tmp):
     normalize_attitude(y, ia, A)
 
 
-@njit(cache=True)
+@inner
 def _mrp_from_quat_into(q0, q1, q2, q3, out):
     """MRP (|σ| ≤ 1) of a unit quaternion; mirrors attitude.mrp_from_quat."""
     if q3 < 0.0:
@@ -130,7 +131,7 @@ def _mrp_from_quat_into(q0, q1, q2, q3, out):
     out[0], out[1], out[2] = q0 / d, q1 / d, q2 / d
 
 
-@njit(cache=True)
+@inner
 def _mrp_error(s, qr, out):
     """σ_BR = σ_BN ⊖ σ_RN through quaternions, qr = q(σ_RN); mirrors attitude.mrp_subtract."""
     n2 = s[0] * s[0] + s[1] * s[1] + s[2] * s[2]
@@ -144,7 +145,7 @@ def _mrp_error(s, qr, out):
     _mrp_from_quat_into(e0, e1, e2, e3, out)
 
 
-@njit(cache=True)
+@inner
 def _mrp_feedback(y, ia, A, J, qr, K, P, tau_max, sig, err, tau):
     """L = −K σ_BR − P ω + ω × Jω, clipped per axis; mirrors control.mrp_feedback."""
     iw = ia + A
@@ -165,7 +166,7 @@ def _mrp_feedback(y, ia, A, J, qr, K, P, tau_max, sig, err, tau):
             tau[j] = min(max(tau[j], -tau_max), tau_max)
 
 
-@njit(cache=True)
+@inner
 def _record(y, ia, A, tau, r, b, i, rec_pos, rec_vel, rec_att, rec_w, rec_tau):
     for j in range(3):
         rec_pos[r, b, i, j] = y[j]
@@ -176,7 +177,7 @@ def _record(y, ia, A, tau, r, b, i, rec_pos, rec_vel, rec_att, rec_w, rec_tau):
         rec_att[r, b, i, j] = y[ia + j]
 
 
-@njit(cache=True)
+@inner
 def _is_finite(y):
     for j in range(y.shape[0]):
         if not math.isfinite(y[j]):
@@ -336,8 +337,7 @@ def run_rigid_bodies(plant, x0: np.ndarray, duration_s: float, step_s: float, re
     tau = np.zeros((B, N, 3))
     bad = np.full((B, N), -1, dtype=np.int64)
     code, qr, K, P, limit = _law_arrays(law, N)
-    J = np.ascontiguousarray(plant.inertia, dtype=float)
-    Jinv = np.ascontiguousarray(plant._inertia_inv, dtype=float)
+    J, Jinv = kernel_array(plant.inertia), kernel_array(plant._inertia_inv)
     for k0, k1 in _chunks(n_steps, record_every, progress, B * N):
         rigid_body_rk4(pos, vel, att, w, tau, J, Jinv, code, qr, K, P, limit, float(step_s), n_steps, k0, k1,
                        record_every, sample_every, rec["position"], rec["velocity"], rec_att,

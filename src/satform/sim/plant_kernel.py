@@ -31,6 +31,7 @@ from numba import njit
 
 from . import kernels
 from .environment_kernels import drop_stale_numba_cache
+from .jit import inner, kernel_array
 from .kernels import attitude_kinematics, normalize_attitude
 from .threads import over_satellites
 
@@ -55,7 +56,7 @@ def _gravity(v0, v1, v2, mu):
     return -mu * v0 / c, -mu * v1 / c, -mu * v2 / c
 
 
-@njit(cache=True)
+@inner
 def origin_gravities(origin, has_origin, kinds, mus):
     """Two-body gravity at the frame's origin for each force model (F, 3), m/s² (zeros where
     there is no origin, or for a CW model): computed once per call of a kernel, not per step."""
@@ -66,7 +67,7 @@ def origin_gravities(origin, has_origin, kinds, mus):
     return g0s
 
 
-@njit(cache=True)
+@inner
 def _specific(p0, p1, p2, origin, has_origin, kinds, mus, g0s):
     """Sum of the force models at the position p (m/s², frame axes): (a0, a1, a2, False when
     there are none); g0s (F, 3) from :func:`origin_gravities`. Mirrors
@@ -170,7 +171,7 @@ def _derivative_source(y, A, mass, J, Jinv, rotating, w_frame, origin, has_origi
 
 #: The derivative as a call (the VS pipeline's, compiled once), and inlined into the one call site
 #: of :func:`advance_pieces`' stage loop (about a fifth faster there; compiled inside it).
-_derivative = njit(cache=True)(_derivative_source)
+_derivative = inner(_derivative_source)
 _derivative_inlined = njit(cache=True, inline="always")(_derivative_source)
 
 
@@ -312,8 +313,8 @@ class PlantStepper:
         self.model, self.h, self.sample_every = model, float(step_s), int(sample_every)
         self.N, self.A = plant.n_satellites, plant.attitude_size
         self.mass = np.ascontiguousarray(plant.mass_kg, dtype=float)
-        self.J = np.ascontiguousarray(np.broadcast_to(plant.inertia, (self.N, 3, 3)), dtype=float)
-        self.Jinv = np.ascontiguousarray(np.broadcast_to(plant._inertia_inv, (self.N, 3, 3)), dtype=float)
+        self.J = kernel_array(np.broadcast_to(plant.inertia, (self.N, 3, 3)))
+        self.Jinv = kernel_array(np.broadcast_to(plant._inertia_inv, (self.N, 3, 3)))
         c = PlantConstants.of(plant)
         self.rotating, self.w_frame, self.origin, self.has_origin = c.rotating, c.w_frame, c.origin, c.has_origin
         self.kinds, self.mus = c.kinds, c.mus

@@ -50,10 +50,10 @@ from ..control.tracking_kernel import (
 )
 from . import kernels, plant_kernel
 from .environment_kernels import drop_stale_numba_cache
+from .jit import inner, kernel_array
 from .kernels import normalize_attitude
-from .plant_kernel import PlantConstants
+from .plant_kernel import PlantConstants, origin_gravities
 from .plant_kernel import _derivative as _plant_derivative
-from .plant_kernel import origin_gravities
 
 __all__ = ["KERNEL", "VSPipeline", "evaluate_pipeline"]
 
@@ -70,7 +70,7 @@ _TINY = np.finfo(float).tiny
 
 
 # --------------------------------------------------------------------------- small pieces
-@njit(cache=True)
+@inner
 def _nonsmooth(k, error_sq, rate, out):
     """``k ‖e‖² r / ‖r‖²`` into out (3,), 0 where ‖r‖² is below the smallest normal float
     (seed A eq. 12); mirrors control.virtual_structure._nonsmooth_term."""
@@ -83,15 +83,15 @@ def _nonsmooth(k, error_sq, rate, out):
 
 
 # --------------------------------------------------------------------------- the VS (seed A)
-@njit(cache=True)
-def _spring_law(vs, goal, at, rate_at, K, gamma, k, out):
-    """−K e − Γ ė − k ‖e‖² ė/‖ė‖² into out (3,), e and ė the errors of the VS state's 3-vectors
-    at ``at`` and ``rate_at`` from the goal (seed A eq. 12: translation with K_r, Γ_v, k_p;
-    expansion with K_ξ, Γ_ξ, k_e)."""
+@inner
+def _spring_law(value, goal, rate, goal_rate, K, gamma, k, out):
+    """−K e − Γ ė − k ‖e‖² ė/‖ė‖² into out (3,), e = value − goal and ė = rate − goal_rate
+    (3-vectors of the VS state; seed A eq. 12: translation with K_r, Γ_v, k_p; expansion with
+    K_ξ, Γ_ξ, k_e)."""
     e, ed, t1, t2, ns = np.empty(3), np.empty(3), np.empty(3), np.empty(3), np.empty(3)
     for j in range(3):
-        e[j] = vs[at + j] - goal[at + j]
-        ed[j] = vs[rate_at + j] - goal[rate_at + j]
+        e[j] = value[j] - goal[j]
+        ed[j] = rate[j] - goal_rate[j]
     mv(K, e, t1)
     mv(gamma, ed, t2)
     _nonsmooth(k, e[0] * e[0] + e[1] * e[1] + e[2] * e[2], ed, ns)
@@ -110,7 +110,8 @@ def _vs_derivative(vs, E, gains, k_q, k_p, k_a, k_e, m_F, J_F, J_F_inv, goal, ou
             gamma[1, r, c] = gains[K_OMEGA, r, c] + gains[K_FOMEGA, r, c] * E2
             gamma[2, r, c] = gains[K_XIDOT, r, c] + gains[K_FXI, r, c] * E2
     t1, t2, ns, acc = np.empty(3), np.empty(3), np.empty(3), np.empty(3)
-    _spring_law(vs, goal, _S, _V, gains[K_R], gamma[0], k_p, acc)  # seed A eq. 12, translation
+    _spring_law(vs[_S:_S + 3], goal[_S:_S + 3], vs[_V:_V + 3], goal[_V:_V + 3], gains[K_R], gamma[0], k_p,
+                acc)  # seed A eq. 12, translation
     for j in range(3):
         out[_V + j] = acc[j] / m_F
         out[_S + j] = vs[_V + j]
@@ -138,7 +139,8 @@ def _vs_derivative(vs, E, gains, k_q, k_p, k_a, k_e, m_F, J_F, J_F_inv, goal, ou
     for j in range(3):
         out[_W + j] = t1[j]
     # expansion (‖ξ̇‖² denominator, the adopted reading)
-    _spring_law(vs, goal, _XI, _XID, gains[K_XI], gamma[2], k_e, acc)
+    _spring_law(vs[_XI:_XI + 3], goal[_XI:_XI + 3], vs[_XID:_XID + 3], goal[_XID:_XID + 3], gains[K_XI], gamma[2],
+                k_e, acc)
     for j in range(3):
         out[_XID + j] = acc[j]
         out[_XI + j] = vs[_XID + j]
@@ -150,7 +152,7 @@ def _vs_derivative(vs, E, gains, k_q, k_p, k_a, k_e, m_F, J_F, J_F_inv, goal, ou
     out[_Q + 3] = -0.5 * (q[0] * w[0] + q[1] * w[1] + q[2] * w[2])
 
 
-@njit(cache=True)
+@inner
 def _unit_vs_attitude(vs, T, qn):
     """The VS attitude normalized into qn (4,) and T = R(q_F) (3, 3), as desired_states and
     desired_accelerations take them (robust to an integrator's norm drift)."""
@@ -161,7 +163,7 @@ def _unit_vs_attitude(vs, T, qn):
     quat_matrix(qn[0], qn[1], qn[2], qn[3], T)
 
 
-@njit(cache=True)
+@inner
 def _desired_states(vs, offset, offset_velocity, attitude_offset, rate_offset, pos, vel, att, rate):
     """Every satellite's desired position, velocity (O axes), attitude (relative to O) and rate
     (D_i axes) into the (N, ·) arrays (seed A eq. 6); mirrors virtual_structure.desired_states."""
@@ -190,7 +192,7 @@ def _desired_states(vs, offset, offset_velocity, attitude_offset, rate_offset, p
             rate[i, j] = a[j] + rate_offset[i, j]
 
 
-@njit(cache=True)
+@inner
 def _desired_accelerations(vs, vs_dot, offset, offset_velocity, attitude_offset, rate_offset, centripetal,
                            acc, rate_dot):
     """The desired accelerations (O axes) and rate derivatives (D_i axes) into the (N, 3) arrays
@@ -271,8 +273,8 @@ def evaluate_pipeline(X, N, vs_at, offset, offset_velocity, attitude_offset, rat
     for b in range(X.shape[0]):
         x = X[b]
         for i in range(N):  # FormationModel.normalize: unit quaternions, the plant's and the VS's
-            normalize_attitude(x, 6 * N + 4 * i, 4)
-        normalize_attitude(x, vs_at + _Q, 4)
+            normalize_attitude(x, 6 * N + 4 * i, A)
+        normalize_attitude(x, vs_at + _Q, A)
         vs = x[vs_at:vs_at + 19]
         _desired_states(vs, offset, offset_velocity, attitude_offset, rate_offset, pos_d, vel_d, att_d, rate_d)
         # the formation error E (seed A eqs. 15–17), rates compared in body axes
@@ -387,8 +389,8 @@ class VSPipeline:
                           bool(c.cancel_orbital_terms and design.has_orbital_terms))
         k = PlantConstants.of(plant)
         self._plant = (np.ascontiguousarray(plant.mass_kg, dtype=float),
-                       np.ascontiguousarray(np.broadcast_to(plant.inertia, (N, 3, 3)), dtype=float),
-                       np.ascontiguousarray(np.broadcast_to(plant._inertia_inv, (N, 3, 3)), dtype=float),
+                       kernel_array(np.broadcast_to(plant.inertia, (N, 3, 3))),
+                       kernel_array(np.broadcast_to(plant._inertia_inv, (N, 3, 3))),
                        k.rotating, k.w_frame, k.origin, k.has_origin, k.kinds, k.mus)
         self._compile_announced()
 

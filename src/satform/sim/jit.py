@@ -1,0 +1,49 @@
+"""What the numba kernels share to compile less: helpers compiled for compiled callers only, and
+the one array type the kernels take.
+
+A cold start is numba's typing and lowering in Python (docs/architecture.md, "Cold start"), so it
+grows with every specialisation and every function compiled as its own entry point:
+
+* :func:`inner` compiles a helper that only other compiled functions call. numba builds no
+  CPython or C-callable wrapper for it (``no_cpython_wrapper``, ``no_cfunc_wrapper``; about a
+  tenth of a second of compiling each, measured), and a call from Python is refused with a
+  ``TypeError`` instead of reaching a function that has no Python entry point.
+* :func:`kernel_array` gives the arrays a kernel takes one type: numba compiles a read-only or a
+  non-contiguous array as another type, so a kernel fed a frozen model's read-only inertia and a
+  controller's writable copy would compile everything it calls twice.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba.core.registry import CPUDispatcher
+
+__all__ = ["inner", "kernel_array", "InnerFunction"]
+
+
+class InnerFunction(CPUDispatcher):
+    """A numba function compiled for compiled callers only (see :func:`inner`): calling it from
+    Python raises ``TypeError``."""
+
+    def __call__(self, *args, **kwargs):
+        raise TypeError(f"{self.py_func.__module__}.{self.py_func.__qualname__} is compiled for satform's "
+                        "numba kernels only (it has no Python entry point); call the numpy function it mirrors")
+
+
+def inner(fn=None, *, cache: bool = True, **options):
+    """Decorate ``fn`` as :func:`numba.njit` does (``nopython``, ``cache``, ``error_model``…),
+    for compiled callers only: no wrappers to build, a Python call refused (:class:`InnerFunction`)."""
+    def wrap(f):
+        dispatcher = InnerFunction(f, targetoptions={"nopython": True, "no_cpython_wrapper": True,
+                                                     "no_cfunc_wrapper": True, **options})
+        if cache:
+            dispatcher.enable_caching()
+        return dispatcher
+
+    return wrap if fn is None else wrap(fn)
+
+
+def kernel_array(a, dtype=float) -> np.ndarray:
+    """``a`` as a C-contiguous, writable array of ``dtype`` (itself where it already is, else a
+    copy): the one array type the kernels compile for."""
+    return np.require(a, dtype=dtype, requirements=["C_CONTIGUOUS", "WRITEABLE"])
