@@ -36,17 +36,22 @@ from numba import njit
 
 from ..control import tracking_kernel
 from ..control.tracking_kernel import (
+    at3,
+    at4,
     cross3,
     error_quaternion,
     formation_errors,
-    mtv,
+    inertial_rate_feed_forward,
     mv,
+    quat4,
     quat_matrix,
     quat_product,
     relative_rate,
-    rotate_conj,
+    rmtv,
+    rmv,
     tracking_force,
     tracking_torque,
+    vec3,
 )
 from . import kernels, plant_kernel
 from .environment_kernels import drop_stale_numba_cache
@@ -70,33 +75,45 @@ _TINY = np.finfo(float).tiny
 
 
 # --------------------------------------------------------------------------- small pieces
+# 3-vectors and quaternions are tuples (tracking_kernel's algebra), the state and the outputs
+# arrays.
 @inner
-def _nonsmooth(k, error_sq, rate, out):
-    """``k ‖e‖² r / ‖r‖²`` into out (3,), 0 where ‖r‖² is below the smallest normal float
-    (seed A eq. 12); mirrors control.virtual_structure._nonsmooth_term."""
+def _nonsmooth(k, error_sq, rate):
+    """``k ‖e‖² r / ‖r‖²`` (3-tuple), 0 where ‖r‖² is below the smallest normal float (seed A
+    eq. 12); mirrors control.virtual_structure._nonsmooth_term."""
     if k == 0.0:
-        out[0], out[1], out[2] = 0.0, 0.0, 0.0
-        return
+        return 0.0, 0.0, 0.0
     den = rate[0] * rate[0] + rate[1] * rate[1] + rate[2] * rate[2]
-    for j in range(3):
-        out[j] = k * error_sq * (rate[j] / den if den > _TINY else 0.0)
+    s = k * error_sq
+    if den > _TINY:
+        return s * (rate[0] / den), s * (rate[1] / den), s * (rate[2] / den)
+    return s * 0.0, s * 0.0, s * 0.0
+
+
+@njit(cache=True, inline="always")
+def _scaled(vs, at, row):
+    """The VS state's 3-vector at ``at`` times ``row`` element by element (Ξ s: a 3-tuple)."""
+    return vs[at] * row[0], vs[at + 1] * row[1], vs[at + 2] * row[2]
+
+
+@njit(cache=True, inline="always")
+def _store3(out, i, v):
+    """out[i] = the 3-tuple v (out (N, 3))."""
+    out[i, 0], out[i, 1], out[i, 2] = v[0], v[1], v[2]
 
 
 # --------------------------------------------------------------------------- the VS (seed A)
 @inner
-def _spring_law(value, goal, rate, goal_rate, K, gamma, k, out):
-    """−K e − Γ ė − k ‖e‖² ė/‖ė‖² into out (3,), e = value − goal and ė = rate − goal_rate
-    (3-vectors of the VS state; seed A eq. 12: translation with K_r, Γ_v, k_p; expansion with
+def _spring_law(value, goal, rate, goal_rate, K, gamma, k):
+    """−K e − Γ ė − k ‖e‖² ė/‖ė‖² (3-tuple), e = value − goal and ė = rate − goal_rate
+    (3-tuples of the VS state; seed A eq. 12: translation with K_r, Γ_v, k_p; expansion with
     K_ξ, Γ_ξ, k_e)."""
-    e, ed, t1, t2, ns = np.empty(3), np.empty(3), np.empty(3), np.empty(3), np.empty(3)
-    for j in range(3):
-        e[j] = value[j] - goal[j]
-        ed[j] = rate[j] - goal_rate[j]
-    mv(K, e, t1)
-    mv(gamma, ed, t2)
-    _nonsmooth(k, e[0] * e[0] + e[1] * e[1] + e[2] * e[2], ed, ns)
-    for j in range(3):
-        out[j] = -t1[j] - t2[j] - ns[j]
+    e = (value[0] - goal[0], value[1] - goal[1], value[2] - goal[2])
+    ed = (rate[0] - goal_rate[0], rate[1] - goal_rate[1], rate[2] - goal_rate[2])
+    t1 = mv(K, e)
+    t2 = mv(gamma, ed)
+    ns = _nonsmooth(k, e[0] * e[0] + e[1] * e[1] + e[2] * e[2], ed)
+    return -t1[0] - t2[0] - ns[0], -t1[1] - t2[1] - ns[1], -t1[2] - t2[2] - ns[2]
 
 
 @njit(cache=True)
@@ -109,38 +126,31 @@ def _vs_derivative(vs, E, gains, k_q, k_p, k_a, k_e, m_F, J_F, J_F_inv, goal, ou
             gamma[0, r, c] = gains[K_V, r, c] + gains[K_FV, r, c] * E2
             gamma[1, r, c] = gains[K_OMEGA, r, c] + gains[K_FOMEGA, r, c] * E2
             gamma[2, r, c] = gains[K_XIDOT, r, c] + gains[K_FXI, r, c] * E2
-    t1, t2, ns, acc = np.empty(3), np.empty(3), np.empty(3), np.empty(3)
-    _spring_law(vs[_S:_S + 3], goal[_S:_S + 3], vs[_V:_V + 3], goal[_V:_V + 3], gains[K_R], gamma[0], k_p,
-                acc)  # seed A eq. 12, translation
+    # seed A eq. 12, translation
+    acc = _spring_law(at3(vs, _S), at3(goal, _S), at3(vs, _V), at3(goal, _V), gains[K_R], gamma[0], k_p)
     for j in range(3):
         out[_V + j] = acc[j] / m_F
         out[_S + j] = vs[_V + j]
     # rotation: q_eF = q_F* ⊗ q_F^d (shortest), ‖q_F − q_F^d‖² with q_F^d's sign aligned
-    q = vs[_Q:_Q + 4]
-    q_e = np.empty(4)
-    error_quaternion(q, goal[_Q:_Q + 4], q_e)
+    q = at4(vs, _Q)
+    q_e = error_quaternion(q, at4(goal, _Q))
     dot = q[0] * goal[_Q] + q[1] * goal[_Q + 1] + q[2] * goal[_Q + 2] + q[3] * goal[_Q + 3]
     sign = -1.0 if dot < 0.0 else 1.0
     e_q2 = 0.0
     for j in range(4):
-        d = q[j] - sign * goal[_Q + j]
+        d = vs[_Q + j] - sign * goal[_Q + j]
         e_q2 += d * d
-    w = vs[_W:_W + 3]
-    e_w, h, wh, torque = np.empty(3), np.empty(3), np.empty(3), np.empty(3)
-    for j in range(3):
-        e_w[j] = w[j] - goal[_W + j]
-    mv(J_F, w, h)
-    cross3(w, h, wh)
-    mv(gamma[1], e_w, t2)
-    _nonsmooth(k_a, e_q2, e_w, ns)
-    for j in range(3):
-        torque[j] = -wh[j] + k_q * q_e[j] - t2[j] - ns[j]
-    mv(J_F_inv, torque, t1)
+    w = at3(vs, _W)
+    e_w = (w[0] - goal[_W], w[1] - goal[_W + 1], w[2] - goal[_W + 2])
+    wh = cross3(w, mv(J_F, w))
+    t2 = mv(gamma[1], e_w)
+    ns = _nonsmooth(k_a, e_q2, e_w)
+    t1 = mv(J_F_inv, (-wh[0] + k_q * q_e[0] - t2[0] - ns[0], -wh[1] + k_q * q_e[1] - t2[1] - ns[1],
+                      -wh[2] + k_q * q_e[2] - t2[2] - ns[2]))
     for j in range(3):
         out[_W + j] = t1[j]
     # expansion (‖ξ̇‖² denominator, the adopted reading)
-    _spring_law(vs[_XI:_XI + 3], goal[_XI:_XI + 3], vs[_XID:_XID + 3], goal[_XID:_XID + 3], gains[K_XI], gamma[2],
-                k_e, acc)
+    acc = _spring_law(at3(vs, _XI), at3(goal, _XI), at3(vs, _XID), at3(goal, _XID), gains[K_XI], gamma[2], k_e)
     for j in range(3):
         out[_XID + j] = acc[j]
         out[_XI + j] = vs[_XID + j]
@@ -153,41 +163,33 @@ def _vs_derivative(vs, E, gains, k_q, k_p, k_a, k_e, m_F, J_F, J_F_inv, goal, ou
 
 
 @inner
-def _unit_vs_attitude(vs, T, qn):
-    """The VS attitude normalized into qn (4,) and T = R(q_F) (3, 3), as desired_states and
+def _unit_vs_attitude(vs):
+    """The VS attitude normalized (4-tuple) and T = R(q_F) (9-tuple), as desired_states and
     desired_accelerations take them (robust to an integrator's norm drift)."""
-    q = vs[_Q:_Q + 4]
+    q = at4(vs, _Q)
     n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
-    for j in range(4):
-        qn[j] = q[j] / n
-    quat_matrix(qn[0], qn[1], qn[2], qn[3], T)
+    qn = (q[0] / n, q[1] / n, q[2] / n, q[3] / n)
+    return qn, quat_matrix(qn[0], qn[1], qn[2], qn[3])
 
 
 @inner
 def _desired_states(vs, offset, offset_velocity, attitude_offset, rate_offset, pos, vel, att, rate):
     """Every satellite's desired position, velocity (O axes), attitude (relative to O) and rate
     (D_i axes) into the (N, ·) arrays (seed A eq. 6); mirrors virtual_structure.desired_states."""
-    T, qn = np.empty((3, 3)), np.empty(4)
-    _unit_vs_attitude(vs, T, qn)
-    w_O, p, a, b, c, wp = np.empty(3), np.empty(3), np.empty(3), np.empty(3), np.empty(3), np.empty(3)
-    mv(T, vs[_W:_W + 3], w_O)
-    R_DF = np.empty((3, 3))
+    qn, T = _unit_vs_attitude(vs)
+    w_F = at3(vs, _W)
+    w_O = rmv(T, w_F)
     for i in range(offset.shape[0]):
-        for j in range(3):
-            a[j] = vs[_XI + j] * offset[i, j]
-            b[j] = vs[_XID + j] * offset[i, j]
-            c[j] = vs[_XI + j] * offset_velocity[i, j]
-        mv(T, a, p)
-        cross3(w_O, p, wp)
-        mv(T, b, a)
-        mv(T, c, b)
+        p = rmv(T, _scaled(vs, _XI, offset[i]))
+        wp = cross3(w_O, p)
+        a = rmv(T, _scaled(vs, _XID, offset[i]))
+        b = rmv(T, _scaled(vs, _XI, offset_velocity[i]))
         for j in range(3):
             pos[i, j] = vs[_S + j] + p[j]
             vel[i, j] = vs[_V + j] + wp[j] + a[j] + b[j]
-        quat_product(qn, attitude_offset[i], att[i])
-        g = attitude_offset[i]
-        quat_matrix(g[0], g[1], g[2], g[3], R_DF)
-        mtv(R_DF, vs[_W:_W + 3], a)
+        g = quat4(attitude_offset[i])
+        att[i, 0], att[i, 1], att[i, 2], att[i, 3] = quat_product(qn, g)
+        a = rmtv(quat_matrix(g[0], g[1], g[2], g[3]), w_F)
         for j in range(3):
             rate[i, j] = a[j] + rate_offset[i, j]
 
@@ -198,47 +200,29 @@ def _desired_accelerations(vs, vs_dot, offset, offset_velocity, attitude_offset,
     """The desired accelerations (O axes) and rate derivatives (D_i axes) into the (N, 3) arrays
     (seed A eq. 7, corrected; without the centripetal term as printed where ``centripetal`` is
     False); mirrors virtual_structure.desired_accelerations."""
-    T, qn = np.empty((3, 3)), np.empty(4)
-    _unit_vs_attitude(vs, T, qn)
-    w, wd = np.empty(3), np.empty(3)
-    mv(T, vs[_W:_W + 3], w)
-    mv(T, vs_dot[_W:_W + 3], wd)
-    p, st, dr, u, v, tmp, e = (np.empty(3), np.empty(3), np.empty(3), np.empty(3), np.empty(3), np.empty(3),
-                               np.empty(3))
-    R_DF, c1, c2, c3, c4 = np.empty((3, 3)), np.empty(3), np.empty(3), np.empty(3), np.empty(3)
+    qn, T = _unit_vs_attitude(vs)
+    w = rmv(T, at3(vs, _W))
+    wd = rmv(T, at3(vs_dot, _W))
     for i in range(offset.shape[0]):
-        for j in range(3):
-            u[j] = vs[_XI + j] * offset[i, j]
-        mv(T, u, p)
-        for j in range(3):
-            u[j] = vs[_XID + j] * offset[i, j]
-        mv(T, u, st)
-        for j in range(3):
-            u[j] = vs[_XI + j] * offset_velocity[i, j]
-        mv(T, u, dr)
-        for j in range(3):
-            u[j] = vs_dot[_XID + j] * offset[i, j]
-        mv(T, u, v)  # T Ξ̈ s
-        for j in range(3):
-            u[j] = vs[_XID + j] * offset_velocity[i, j]
-        mv(T, u, e)  # T Ξ̇ v
-        cross3(wd, p, c1)
-        cross3(w, st, c2)
-        cross3(w, dr, c3)
-        for j in range(3):
-            acc[i, j] = vs_dot[_V + j] + c1[j] + 2.0 * c2[j] + v[j] + 2.0 * c3[j] + 2.0 * e[j]
+        p = rmv(T, _scaled(vs, _XI, offset[i]))
+        st = rmv(T, _scaled(vs, _XID, offset[i]))
+        dr = rmv(T, _scaled(vs, _XI, offset_velocity[i]))
+        v = rmv(T, _scaled(vs_dot, _XID, offset[i]))  # T Ξ̈ s
+        e = rmv(T, _scaled(vs, _XID, offset_velocity[i]))  # T Ξ̇ v
+        c1, c2, c3 = cross3(wd, p), cross3(w, st), cross3(w, dr)
+        a = (vs_dot[_V] + c1[0] + 2.0 * c2[0] + v[0] + 2.0 * c3[0] + 2.0 * e[0],
+             vs_dot[_V + 1] + c1[1] + 2.0 * c2[1] + v[1] + 2.0 * c3[1] + 2.0 * e[1],
+             vs_dot[_V + 2] + c1[2] + 2.0 * c2[2] + v[2] + 2.0 * c3[2] + 2.0 * e[2])
         if centripetal:
-            cross3(w, p, tmp)
-            cross3(w, tmp, c4)
-            for j in range(3):
-                acc[i, j] = acc[i, j] + c4[j]
+            c4 = cross3(w, cross3(w, p))
+            a = (a[0] + c4[0], a[1] + c4[1], a[2] + c4[2])
+        _store3(acc, i, a)
         g = attitude_offset[i]
-        quat_matrix(g[0], g[1], g[2], g[3], R_DF)
-        mtv(R_DF, vs[_W:_W + 3], u)  # ω_F in D axes
-        mtv(R_DF, vs_dot[_W:_W + 3], v)
-        cross3(rate_offset[i], u, c1)
-        for j in range(3):
-            rate_dot[i, j] = v[j] - c1[j]
+        R_DF = quat_matrix(g[0], g[1], g[2], g[3])
+        u = rmtv(R_DF, at3(vs, _W))  # ω_F in D axes
+        v = rmtv(R_DF, at3(vs_dot, _W))
+        c1 = cross3(vec3(rate_offset[i]), u)
+        _store3(rate_dot, i, (v[0] - c1[0], v[1] - c1[1], v[2] - c1[2]))
 
 
 # --------------------------------------------------------------------------- the whole pipeline
@@ -262,13 +246,9 @@ def evaluate_pipeline(X, N, vs_at, offset, offset_velocity, attitude_offset, rat
     pos_d, vel_d, att_d, rate_d = np.empty((N, 3)), np.empty((N, 3)), np.empty((N, 4)), np.empty((N, 3))
     acc_d, rate_dot_d = np.empty((N, 3)), np.empty((N, 3))
     vs_dot, gamma = np.empty(19), np.empty((3, 3, 3))
-    q, qe, R_e = np.empty(4), np.empty(4), np.empty((3, 3))
-    w_rel, w_dB, wd_B, e, t1, t2, h = (np.empty(3), np.empty(3), np.empty(3), np.empty(3), np.empty(3),
-                                       np.empty(3), np.empty(3))
-    y, dy, zero = np.empty(13), np.empty(13), np.zeros(3)
-    fi, taui, w_d, w_dot_d, frame_D = np.empty(3), np.empty(3), np.empty(3), np.empty(3), np.empty(3)
+    y, dy, zero, fi, taui = np.empty(13), np.empty(13), np.zeros(3), np.empty(3), np.empty(3)
     E_one = np.empty(1)
-    A = q.shape[0]  # 4 (quaternions), as a run-time integer: the plant kernel's compiled derivative serves
+    A = att_d.shape[1]  # 4 (quaternions), as a run-time integer: the plant kernel's compiled derivative serves
     g0s = origin_gravities(origin, has_origin, kinds, mus)
     for b in range(X.shape[0]):
         x = X[b]
@@ -292,31 +272,23 @@ def evaluate_pipeline(X, N, vs_at, offset, offset_velocity, attitude_offset, rat
                 y[10 + j] = x[10 * N + 3 * i + j]
             for j in range(4):
                 y[6 + j] = x[6 * N + 4 * i + j]
-                q[j] = y[6 + j]
-            w = y[10:13]
-            tracking_force(y[0:3], y[3:6], pos_d[i], vel_d[i], acc_d[i], mass_d[i], K_r[i], K_v[i], cap, e, t1, t2,
-                           fi)
+            q, w = at4(y, 6), at3(y, 10)
+            f = tracking_force(at3(y, 0), at3(y, 3), pos_d[i], vel_d[i], acc_d[i], mass_d[i], K_r[i], K_v[i], cap)
             if cancel:  # the design model's natural acceleration (no force, no torque) fed back
                 _plant_derivative(y, A, mass_d[i], J_d[i], J_d[i], rotating, w_frame, origin, has_origin, kinds,
                                   mus, g0s, zero, False, zero, dy)
-                for j in range(3):
-                    fi[j] = fi[j] - mass_d[i] * dy[3 + j]
+                f = (f[0] - mass_d[i] * dy[3], f[1] - mass_d[i] * dy[4], f[2] - mass_d[i] * dy[5])
             # the torque of seed A eq. 13, on rates relative to the frame, or on inertial rates with
-            # the frame's rate fed forward (ω^d_I = ω^d + R_DO ω_OI, its derivative −ω^d × R_DO ω_OI)
-            for j in range(3):
-                w_d[j], w_dot_d[j] = rate_d[i, j], rate_dot_d[i, j]
+            # the frame's rate fed forward
+            q_d, w_d, w_dot_d = quat4(att_d[i]), vec3(rate_d[i]), vec3(rate_dot_d[i])
             if cancel and rotating:
-                rotate_conj(att_d[i], w_frame, frame_D)
-                cross3(w_d, frame_D, t1)
-                for j in range(3):
-                    w_dot_d[j] = w_dot_d[j] - t1[j]
-                    w_d[j] = w_d[j] + frame_D[j]
-                for j in range(3):
-                    w_rel[j] = w[j]
+                w_d, w_dot_d = inertial_rate_feed_forward(w_d, w_dot_d, q_d, w_frame)
+                w_rel = w
             else:
-                relative_rate(q, w, rotating, w_frame, w_rel)
-            tracking_torque(J_d[i], w_dot_d, w_rel, w_d, q, att_d[i], k_q[i], K_omega[i], qe, R_e, w_dB, wd_B,
-                             h, t1, t2, taui)
+                w_rel = relative_rate(q, w, rotating, w_frame)
+            tau = tracking_torque(J_d[i], w_dot_d, w_rel, w_d, q, q_d, k_q[i], K_omega[i])
+            fi[0], fi[1], fi[2] = f[0], f[1], f[2]
+            taui[0], taui[1], taui[2] = tau[0], tau[1], tau[2]
             _plant_derivative(y, A, mass[i], J[i], Jinv[i], rotating, w_frame, origin, has_origin, kinds, mus,
                               g0s, fi, False, taui, dy)
             for j in range(3):
