@@ -131,7 +131,7 @@ def _counting_sort(key, cells):
     return order, start[:cells], start[1:]
 
 
-@inner
+@njit(cache=True, inline="always")  # one call site: no layer of its own
 def _cells_ahead():
     """The 13 neighbouring cell offsets (13, 3) "ahead" of a cell in flat-index order: with the
     13 behind, each neighbouring pair of cells is visited once."""

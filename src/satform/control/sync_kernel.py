@@ -234,7 +234,7 @@ def _norm3(v):
     return math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
 
 
-@inner(error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")  # one call site: no layer of its own
 def sample_law(Y, ia, A, law, noise, first, k_w, k_used, u, mrp_m, w_m, e_q, e_w):
     """One sample of every satellite of one run, in place (AttitudeSyncFlightSoftware.sample).
 
@@ -297,7 +297,7 @@ def _all_finite(Y):
     return True
 
 
-@inner(error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")  # into its two entry points: compiled once, in one
 def _advance_runs(state, law, env, gravity_gradient, inertia, inertia_inv, k_w, u, mrp_m, w_m, k_used, normals,
                   h, n_steps, k_begin, k_end, record_every, sample_every,
                   rec_y, rec_u, rec_mrp, rec_w, rec_k, bad_step):

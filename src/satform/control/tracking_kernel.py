@@ -229,7 +229,7 @@ def tracking_commands(n, position, velocity, attitude, angular_velocity, desired
                                                                    K_omega[i])
 
 
-@inner
+@njit(cache=True, inline="always")  # one call site: no layer of its own
 def formation_errors(n, position, velocity, attitude, angular_velocity, desired_position, desired_velocity,
                      desired_attitude, desired_rate, rotating, w_frame, E):
     """The formation error E of seed A eqs. 15–17 of each of M formations into E (M,), the rows

@@ -158,7 +158,7 @@ def _disturbance(constant, amplitudes, frequencies, phases, b, i, t, dist, s):
         dist[i, s, j] = constant[i, j] + total
 
 
-@inner(error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")  # one call site: no layer of its own
 def stage_environment(env, gravity_gradient, b, t, h, t_end, r0s, dist):
     """What the environment torques of run b need at the RK4 stage times t, t + h/2, t + h.
 
@@ -238,7 +238,7 @@ def _stage_torque(y, ia, A, J, u, gravity_gradient, mu, r0s, dist, s, tau):
     tau[2] = u[2] + (g2 + dist[s, 2])
 
 
-@inner(error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")  # one call site: no layer of its own
 def rk4_step_satellites(Y, h, ia, A, inertia, inertia_inv, U, gravity_gradient, mu, r0s, dist, ks, tmp, tau):
     """One classical RK4 step of every satellite of one run in place, control torques held,
     environment torques at each stage; mirrors engine._run_rk4 with Plant.derivative and

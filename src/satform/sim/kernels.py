@@ -102,7 +102,7 @@ def normalize_attitude(y, ia, A):
                 y[ia + j] = -y[ia + j] / max(n2, 1e-300)
 
 
-@inner
+@njit(cache=True, inline="always")  # one call site: no layer of its own
 def _rk4_step(y, h, ia, A, J, Jinv, tau, k1, k2, k3, k4, tmp):
     """One classical RK4 step of length h in place, torque held; mirrors engine._run_rk4."""
     m = y.shape[0]
@@ -145,7 +145,7 @@ def _mrp_error(s, qr, out):
     _mrp_from_quat_into(e0, e1, e2, e3, out)
 
 
-@inner
+@njit(cache=True, inline="always")  # one call site: no layer of its own
 def _mrp_feedback(y, ia, A, J, qr, K, P, tau_max, sig, err, tau):
     """L = −K σ_BR − P ω + ω × Jω, clipped per axis; mirrors control.mrp_feedback."""
     iw = ia + A
@@ -166,7 +166,7 @@ def _mrp_feedback(y, ia, A, J, qr, K, P, tau_max, sig, err, tau):
             tau[j] = min(max(tau[j], -tau_max), tau_max)
 
 
-@inner
+@njit(cache=True, inline="always")  # one call site: no layer of its own
 def _record(y, ia, A, tau, r, b, i, rec_pos, rec_vel, rec_att, rec_w, rec_tau):
     for j in range(3):
         rec_pos[r, b, i, j] = y[j]

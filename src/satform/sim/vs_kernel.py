@@ -172,7 +172,7 @@ def _unit_vs_attitude(vs):
     return qn, quat_matrix(qn[0], qn[1], qn[2], qn[3])
 
 
-@inner
+@njit(cache=True, inline="always")  # one call site: no layer of its own
 def _desired_states(vs, offset, offset_velocity, attitude_offset, rate_offset, pos, vel, att, rate):
     """Every satellite's desired position, velocity (O axes), attitude (relative to O) and rate
     (D_i axes) into the (N, ·) arrays (seed A eq. 6); mirrors virtual_structure.desired_states."""
@@ -194,7 +194,7 @@ def _desired_states(vs, offset, offset_velocity, attitude_offset, rate_offset, p
             rate[i, j] = a[j] + rate_offset[i, j]
 
 
-@inner
+@njit(cache=True, inline="always")  # one call site: no layer of its own
 def _desired_accelerations(vs, vs_dot, offset, offset_velocity, attitude_offset, rate_offset, centripetal,
                            acc, rate_dot):
     """The desired accelerations (O axes) and rate derivatives (D_i axes) into the (N, 3) arrays
