@@ -181,7 +181,7 @@ def _cell_table(sorted_keys):
     return table_key, table_start, table_stop
 
 
-@inner
+@njit(cache=True, inline="always")  # one call site: no layer of its own
 def _lookup(table_key, mask, k):
     """The slot of cell k in the table, or −1 where the cell is empty."""
     slot = _slot_of(k, mask)
@@ -192,26 +192,12 @@ def _lookup(table_key, mask, k):
     return -1
 
 
-@njit(cache=True)
-def _extent(x):
-    """The smallest and largest coordinate on each axis of x (N, 3), and whether all are finite."""
-    lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
-    finite = True
-    for p in range(x.shape[0]):
-        for j in range(3):
-            v = x[p, j]
-            finite = finite and math.isfinite(v)
-            lo[j] = min(lo[j], v)
-            hi[j] = max(hi[j], v)
-    return lo, hi, finite
-
-
 def _grid(x: np.ndarray, r: float):
     """(origin (3,), cells per axis (3,)) of the grid of edge r over x, or None where the flat
     cell index could overflow (points spread over more than 2²⁰ cells on an axis)."""
-    lo, hi, finite = _extent(x)
-    if not finite:
+    if not np.isfinite(x).all():
         return None
+    lo, hi = x.min(axis=0), x.max(axis=0)  # numpy: exact, and one kernel less to compile
     n_cells = np.floor((hi - lo) / r).astype(np.int64) + 1
     if np.any(n_cells > _MAX_CELLS):
         return None

@@ -1,0 +1,63 @@
+"""satform.sim.jit: helpers compiled for compiled callers only, and the kernels' one array type."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from numba import njit
+
+from satform.sim.jit import InnerFunction, inner, kernel_array
+
+
+@inner
+def _twice_plus(x, out):
+    out[0] = 2.0 * x + out[0]
+
+
+@njit
+def _caller(x):
+    out = np.ones(1)
+    _twice_plus(x, out)
+    return out[0]
+
+
+def test_an_inner_function_runs_inside_compiled_code():
+    assert _caller(3.0) == 7.0
+
+
+def test_an_inner_function_refuses_a_python_call_by_name():
+    with pytest.raises(TypeError, match=r"_twice_plus is compiled for satform's numba kernels only"):
+        _twice_plus(3.0, np.ones(1))
+
+
+def test_inner_builds_no_wrappers_and_keeps_njit_options():
+    disp = inner(error_model="numpy")(lambda x: x)
+    assert isinstance(disp, InnerFunction)
+    assert disp.targetoptions["no_cpython_wrapper"] and disp.targetoptions["no_cfunc_wrapper"]
+    assert disp.targetoptions["error_model"] == "numpy" and disp.targetoptions["nopython"]
+
+
+def test_the_kernels_inner_helpers_refuse_python_calls():
+    from satform.control import tracking_kernel
+    from satform.sim import plant_kernel
+    for helper in (tracking_kernel.quat_product, tracking_kernel.rmv, plant_kernel._derivative):
+        assert isinstance(helper, InnerFunction)
+    with pytest.raises(TypeError, match="no Python entry point"):
+        tracking_kernel.quat_product((0.0, 0.0, 0.0, 1.0), (0.0, 0.0, 0.0, 1.0))
+
+
+@pytest.mark.parametrize("make", [
+    lambda: np.broadcast_to(np.eye(3), (4, 3, 3)),  # read-only view
+    lambda: np.eye(3)[:, ::2],  # not contiguous
+    lambda: np.arange(6).reshape(2, 3),  # integers
+])
+def test_kernel_array_is_a_contiguous_writable_float_copy_where_needed(make):
+    a = make()
+    b = kernel_array(a)
+    assert b.flags.c_contiguous and b.flags.writeable and b.dtype == np.float64
+    np.testing.assert_array_equal(b, a)
+
+
+def test_kernel_array_keeps_an_array_that_already_fits():
+    a = np.zeros((3, 3))
+    assert kernel_array(a) is a
