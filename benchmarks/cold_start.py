@@ -9,8 +9,8 @@ takes the kernel runs in a fresh process twice: "cold" (it compiles and stores t
 "warm" (it loads it). Each process times its first ``satform.simulate`` and a second one with
 everything loaded; first − second is what the start cost the run (compiling, or loading, plus
 the modules imported on first use, the same in both; ``--preload`` imports the result modules —
-xarray, pandas, dask, most of those — beforehand, leaving the kernel's own start and numba's
-one-time set-up of its compiler context).
+xarray, pandas, dask.array (which xarray imports at its first Dataset) — beforehand, leaving the
+kernel's own start and numba's one-time set-up of its compiler context).
 
     python benchmarks/cold_start.py --empty-cache [--baseline-src ../satform-0.1/src] [--rounds 2]
 
@@ -52,6 +52,10 @@ import satform
 name, preload, over = sys.argv[1], sys.argv[2] == "1", sys.argv[3:]
 if preload:  # the run's lazily imported result/xarray stack, so that first - second is the kernel's own start
     import satform.sim.result  # noqa: F401
+    try:  # xarray imports dask.array at its first Dataset when dask is installed (~0.4 s)
+        import dask.array  # noqa: F401
+    except ImportError:
+        pass
 walls, cpus = [], []
 for _ in range(2):
     start, cpu = time.perf_counter(), time.process_time()
