@@ -353,7 +353,7 @@ def test_warm_up_compiles_or_loads_the_kernel(monkeypatch):
     import satform.sim.compiled
     seconds = sync_kernel.warm_up()
     assert math.isfinite(seconds) and seconds > 0.0
-    assert sync_kernel.entry_point(True).signatures or sync_kernel.entry_point(False).signatures
+    assert sync_kernel.entry_point(True).signatures  # the warm-up scenario has the gravity gradient
     monkeypatch.setattr(satform.sim.compiled, "choose", lambda model, every: (None, "numpy: refused by the test"))
     with pytest.raises(RuntimeError, match="warm-up scenario of 'attitude_sync' did not take the compiled path"):
         sync_kernel.warm_up()

@@ -45,11 +45,12 @@ from ..sim.kernels import (
     _mrp_error,
     _mrp_from_quat_into,
     _n_records,
-    normalize_attitude,
 )
+from . import attitude_sync
 from .attitude_sync import _NEAR, advance_k_omega
 
-envk.drop_stale_numba_cache(__file__, [kernels.__file__, envk.__file__])
+# _NEAR is compiled in as a constant: a change in attitude_sync.py must drop the cache too
+envk.drop_stale_numba_cache(__file__, [kernels.__file__, envk.__file__, attitude_sync.__file__])
 
 __all__ = ["LAW_ADAPTIVE", "LAW_PD", "SATURATION", "SyncLawArrays", "advance_gain", "sample_law",
            "attitude_sync_rk4", "entry_point", "run_attitude_sync", "warm_up"]
@@ -205,7 +206,10 @@ def _measure(y, ia, A, law, noise, i, mrp_m, w_m):
         for j in range(3):
             mrp_m[j] = mrp_m[j] + noise[0, i, j] * law.sigma_q
             w_m[j] = w_m[j] + noise[1, i, j] * law.sigma_w
-        normalize_attitude(mrp_m, 0, 3)  # shadow set, |σ^m| ≤ 1
+        n2 = mrp_m[0] * mrp_m[0] + mrp_m[1] * mrp_m[1] + mrp_m[2] * mrp_m[2]
+        if n2 > 1.0:  # the shadow set, |σ^m| ≤ 1 (normalize_attitude's MRP branch, not another specialisation of it)
+            for j in range(3):
+                mrp_m[j] = -mrp_m[j] / max(n2, 1e-300)
 
 
 @inner(error_model="numpy")

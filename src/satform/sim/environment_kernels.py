@@ -12,7 +12,7 @@ times t, t + h/2, t + h.
 
 A kernel calling these functions from another module is cached by numba with them compiled in,
 and numba checks only the kernel's own source file for changes: :func:`drop_stale_numba_cache`
-(run at import by this module and by :mod:`satform.control.sync_kernel`) removes a module's
+(run at import by each kernel module: this one, the seed B, plant, tracking and VS kernels) removes a module's
 cache index when a module it compiles in is newer, for numba's default cache location
 (``__pycache__`` beside the source; with ``NUMBA_CACHE_DIR`` set, clear that directory after
 editing these files).
