@@ -42,7 +42,7 @@ def test_the_kernels_inner_helpers_refuse_python_calls():
     from satform.sim import plant_kernel
     for helper in (tracking_kernel.quat_product, tracking_kernel.rmv, plant_kernel._derivative):
         assert isinstance(helper, InnerFunction)
-    with pytest.raises(TypeError, match="no Python entry point"):
+    with pytest.raises(TypeError, match=r"no Python entry point.*mirrors \(attitude\.quat_multiply\)"):
         tracking_kernel.quat_product((0.0, 0.0, 0.0, 1.0), (0.0, 0.0, 0.0, 1.0))
 
 

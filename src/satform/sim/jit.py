@@ -15,6 +15,8 @@ grows with every specialisation and every function compiled as its own entry poi
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 from numba.core.registry import CPUDispatcher
 
@@ -26,8 +28,10 @@ class InnerFunction(CPUDispatcher):
     Python raises ``TypeError``."""
 
     def __call__(self, *args, **kwargs):
+        twin = re.search(r"[Mm]irrors ([\w.]*\w)", " ".join((self.py_func.__doc__ or "").split()))
         raise TypeError(f"{self.py_func.__module__}.{self.py_func.__qualname__} is compiled for satform's "
-                        "numba kernels only (it has no Python entry point); call the numpy function it mirrors")
+                        "numba kernels only (it has no Python entry point); call the numpy function it mirrors"
+                        + (f" ({twin.group(1)})" if twin else ""))
 
 
 def inner(fn=None, *, cache: bool = True, **options):
