@@ -35,7 +35,7 @@ from .jit import inner, kernel_array
 from .kernels import attitude_kinematics, normalize_attitude
 from .threads import over_satellites
 
-__all__ = ["KERNEL", "PlantStepper", "advance_pieces"]
+__all__ = ["KERNEL", "PlantStepper", "advance_pieces", "entry_point"]
 
 drop_stale_numba_cache(__file__, [kernels.__file__])  # numba checks only this file's own source
 
@@ -170,19 +170,19 @@ def _derivative_source(y, A, mass, J, Jinv, rotating, w_frame, origin, has_origi
 
 
 #: The derivative as a call (the VS pipeline's, compiled once), and inlined into the one call site
-#: of :func:`advance_pieces`' stage loop (about a fifth faster there; compiled inside it).
+#: of :func:`_advance`'s stage loop (about a fifth faster there; compiled inside it).
 _derivative = inner(_derivative_source)
 _derivative_inlined = njit(cache=True, inline="always")(_derivative_source)
 
 
-@njit(cache=True, nogil=True)
-def advance_pieces(x, N, A, mass, J, Jinv, rotating, w_frame, origin, has_origin, kinds, mus,
-                   piece_h, piece_out, forces, force_is_body, torques, i0, i1):
+@njit(cache=True, inline="always")  # into its two entry points, with A a constant there
+def _advance(x, N, A, mass, J, Jinv, rotating, w_frame, origin, has_origin, kinds, mus,
+             piece_h, piece_out, forces, force_is_body, torques, i0, i1):
     """Advance satellites i0 … i1 − 1 of every run of x (B, n) in place over the pieces (P,) —
     RK4 steps of length ``piece_h[p]`` (s) with the held output ``piece_out[p]`` of the tables
     ``forces`` (M, B, N, 3) (N; body axes where ``force_is_body[m]``, else frame axes) and
     ``torques`` (M, B, N, 3) (N·m, body axes) — normalizing after each, as engine._run_rk4 does.
-    mass (N,), J, Jinv (N, 3, 3). Releases the GIL: threads may advance other satellites."""
+    A: the attitude size (4 quaternions, 3 MRPs); mass (N,), J, Jinv (N, 3, 3)."""
     m = 9 + A
     y = np.empty(m)
     tmp = np.empty(m)
@@ -220,6 +220,37 @@ def advance_pieces(x, N, A, mass, J, Jinv, rotating, w_frame, origin, has_origin
                 x[b, blocks[3] + j] = y[6 + A + j]
             for j in range(A):
                 x[b, blocks[2] + j] = y[6 + j]
+
+
+# The attitude size is a constant in each entry point: numba drops the other parametrization's
+# branches and LLVM unrolls the loops over the state (the kernel 8 % faster, measured).
+@njit(cache=True, nogil=True)
+def _advance_quaternions(x, N, mass, J, Jinv, rotating, w_frame, origin, has_origin, kinds, mus, piece_h, piece_out,
+                         forces, force_is_body, torques, i0, i1):
+    """:func:`_advance` with quaternions (A = 4). Releases the GIL: threads may advance others."""
+    _advance(x, N, 4, mass, J, Jinv, rotating, w_frame, origin, has_origin, kinds, mus, piece_h, piece_out, forces,
+             force_is_body, torques, i0, i1)
+
+
+@njit(cache=True, nogil=True)
+def _advance_mrps(x, N, mass, J, Jinv, rotating, w_frame, origin, has_origin, kinds, mus, piece_h, piece_out,
+                  forces, force_is_body, torques, i0, i1):
+    """:func:`_advance` with MRPs (A = 3). Releases the GIL: threads may advance others."""
+    _advance(x, N, 3, mass, J, Jinv, rotating, w_frame, origin, has_origin, kinds, mus, piece_h, piece_out, forces,
+             force_is_body, torques, i0, i1)
+
+
+def entry_point(attitude_size: int):
+    """The compiled plant kernel for quaternions (4) or MRPs (3)."""
+    if attitude_size not in (3, 4):
+        raise ValueError(f"attitude_size must be 3 (MRPs) or 4 (quaternions), got {attitude_size!r}")
+    return _advance_quaternions if attitude_size == 4 else _advance_mrps
+
+
+def advance_pieces(x, N, A, *args) -> None:
+    """:func:`_advance` through the entry point compiled for the attitude size A (the arguments
+    as there; GIL released in the compiled call)."""
+    entry_point(A)(x, N, *args)
 
 
 @njit(cache=True, nogil=True)
@@ -354,12 +385,12 @@ class PlantStepper:
         if not self._announced:
             self._announced = True
             from .compiled import dispatcher_will_compile, log
-            compiling = dispatcher_will_compile(advance_pieces)
+            compiling = dispatcher_will_compile(entry_point(self.A))
             if compiling:
                 log.info("compiling the numba plant kernel (the first run on this machine does it once; later runs "
                          "load it)…")
                 start = time.perf_counter()
-        over_satellites(advance_pieces, self.N, flat, self.N, self.A, self.mass, self.J, self.Jinv, self.rotating,
+        over_satellites(entry_point(self.A), self.N, flat, self.N, self.mass, self.J, self.Jinv, self.rotating,
                         self.w_frame, self.origin, self.has_origin, self.kinds, self.mus, cycle.piece_h[a:b],
                         cycle.piece_out[a:b], cycle.forces, cycle.force_is_body, cycle.torques)
         if compiling:
@@ -414,20 +445,20 @@ class PlantStepper:
         return self._cycle
 
     def _tables(self, outputs: list) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(M, B, N, 3) forces and torques and the (M,) body-axes flags of the held outputs."""
+        """(M, B, N, 3) forces and torques and the (M,) body-axes flags of the held outputs
+        (each output broadcast into its slot: one write per table)."""
         lead = self.model._x0_plant.shape[:-1]
-        shape = (lead[0] if lead else 1, self.N, 3)
-        forces, torques, is_body = [], [], []
-        for out in outputs:
+        shape = (len(outputs), lead[0] if lead else 1, self.N, 3)
+        forces, torques = np.empty(shape), np.empty(shape)
+        is_body = np.empty(len(outputs), dtype=np.bool_)
+        for m, out in enumerate(outputs):
             if out.device_inputs or out.attitude is not None:
                 raise RuntimeError("the plant path holds forces and torques only")  # refuses() prevents it
-            body = out.force_ref is None and out.force_body is not None
-            f = out.force_body if body else out.force_ref
-            forces.append(np.broadcast_to(np.zeros(3) if f is None else f, shape))
-            torques.append(np.broadcast_to(np.zeros(3) if out.torque is None else out.torque, shape))
-            is_body.append(body)
-        return (np.ascontiguousarray(np.stack(forces), dtype=float), np.array(is_body, dtype=np.bool_),
-                np.ascontiguousarray(np.stack(torques), dtype=float))
+            is_body[m] = out.force_ref is None and out.force_body is not None
+            f = out.force_body if is_body[m] else out.force_ref
+            forces[m] = 0.0 if f is None else f
+            torques[m] = 0.0 if out.torque is None else out.torque
+        return forces, is_body, torques
 
 
 class _HeldOutputs:
