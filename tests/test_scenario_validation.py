@@ -335,6 +335,12 @@ def test_wrong_builtin_name_suggests_the_closest():
     with pytest.raises(ScenarioError) as info:
         load_scenario("tumblng")
     assert "did you mean 'tumbling'?" in str(info.value)
+    with pytest.raises(ScenarioError) as info:  # the start of a name
+        load_scenario("swarm")
+    assert "did you mean 'swarm-reconfig'?" in str(info.value)
+    with pytest.raises(ScenarioError) as info:  # nothing like any built-in: no guess
+        load_scenario("no-such-scenario")
+    assert "did you mean" not in str(info.value) and "built-in: attitude-feedback" in str(info.value)
 
 
 def test_missing_file_and_bad_toml(tmp_path):

@@ -59,10 +59,18 @@ def _resolve(name_or_path: str | Path) -> tuple[str, str]:
     name = str(name_or_path)
     if name in builtin_names():
         return (_builtin_dir() / f"{name}.toml").read_text(encoding="utf-8"), f"built-in {name}"
-    close = difflib.get_close_matches(name, builtin_names(), n=1, cutoff=0.4)
-    hint = f"; did you mean {close[0]!r}?" if close else ""
+    close = _closest_builtins(name)
+    hint = f"; did you mean {' or '.join(repr(c) for c in close)}?" if close else ""
     raise ScenarioError(f"no built-in scenario or file named {name!r}{hint} "
                         f"(built-in: {', '.join(builtin_names())})")
+
+
+def _closest_builtins(name: str) -> list[str]:
+    """The built-ins a mistyped ``name`` may mean: those it begins (``swarm``), else the closest
+    spelling (difflib's ratio ≥ 0.6: ``vs-deep-spac``); none for an unrelated name."""
+    names = builtin_names()
+    starting = [n for n in names if n.startswith(name)] if len(name) >= 3 else []
+    return starting[:2] if 0 < len(starting) <= 2 else difflib.get_close_matches(name, names, n=1, cutoff=0.6)
 
 
 def scenario_text(name_or_path: str | Path) -> str:
