@@ -148,6 +148,23 @@ def test_an_interrupted_write_leaves_the_old_run_and_a_marked_incomplete_one(cli
     assert [p.name.split("-")[0] for p in tmp_path.glob(".run.incomplete-*")] == [".run.incomplete"]
 
 
+def test_a_whole_write_removes_what_ended_processes_left(cli, tmp_path):
+    """The incomplete and replaced directories of a process that has ended go at the next whole
+    write into the same directory; a live process's, and other names', stay."""
+    import subprocess
+    import sys
+
+    ended = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
+    dead, alive = int(ended.stdout), os.getppid()
+    left = [tmp_path / f".run.incomplete-{dead}", tmp_path / f".run.replaced-{dead}"]
+    kept = [tmp_path / f".run.incomplete-{alive}", tmp_path / f".other.incomplete-{dead}", tmp_path / ".run.notes-1"]
+    for path in left + kept:
+        path.mkdir()
+        (path / "summary.json").write_text("{}")
+    assert cli("run", "tumbling", "--set", "duration_s=1", "--out", tmp_path / "run", "--no-report").exit_code == 0
+    assert not any(p.exists() for p in left) and all(p.is_dir() for p in kept)
+
+
 # ----------------------------------------------------------------------------- input files
 @pytest.mark.parametrize("content, reason", [
     (bytes(range(256)), "a binary file"),

@@ -6,7 +6,8 @@
   the manifest ``.satform-run.json``) — never a folder of someone else's files;
 * :func:`write_outputs` writes everything into ``.NAME.incomplete-PID`` beside it and moves it
   into place at the end (an earlier run there is replaced whole, so no stale figure of it is
-  left): an interrupted write leaves the old directory, or the clearly marked incomplete one;
+  left): an interrupted write leaves the old directory, or the clearly marked incomplete one
+  (deleted by the next whole write there, once the process that left it has ended);
 * :func:`check_run_dir` says whether ``satform report DIR`` can rebuild a run's figures.
 
 Every file is written atomically with the permissions of a normal file (0644 under umask 022).
@@ -155,6 +156,27 @@ def _swap_in(tmp: Path, out_dir: Path) -> None:
     os.chmod(out_dir, 0o777 & ~_umask())
     if old is not None:
         shutil.rmtree(old, ignore_errors=True)
+    _remove_abandoned(out_dir)
+
+
+def _remove_abandoned(out_dir: Path) -> None:
+    """Delete what interrupted writes into ``out_dir`` left beside it (``.NAME.incomplete-PID``,
+    ``.NAME.replaced-PID``) once their process has ended: a whole run is now in place. A live
+    process's (another satform writing here now) is left alone."""
+    for path in out_dir.parent.glob(f".{out_dir.name}.*-*"):
+        kind, _, pid = path.name[len(out_dir.name) + 2:].rpartition("-")
+        if kind in ("incomplete", "replaced") and pid.isdigit() and not _process_alive(int(pid)):
+            shutil.rmtree(path, ignore_errors=True)
+
+
+def _process_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except (ProcessLookupError, OverflowError):  # none with that PID
+        return False
+    except PermissionError:  # another user's
+        return True
+    return True
 
 
 def _umask() -> int:
