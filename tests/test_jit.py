@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from numba import njit
 
-from satform.sim.jit import InnerFunction, inner, kernel_array
+from satform.sim.jit import InnerFunction, inner, kernel_array, outer
 
 
 @inner
@@ -44,6 +44,27 @@ def test_the_kernels_inner_helpers_refuse_python_calls():
         assert isinstance(helper, InnerFunction)
     with pytest.raises(TypeError, match=r"no Python entry point.*mirrors \(attitude\.quat_multiply\)"):
         tracking_kernel.quat_product((0.0, 0.0, 0.0, 1.0), (0.0, 0.0, 0.0, 1.0))
+
+
+def test_outer_runs_from_python_and_from_compiled_code_without_a_c_wrapper():
+    twice = outer(nogil=True)(lambda x: 2.0 * x)
+    assert twice.targetoptions["no_cfunc_wrapper"] and twice.targetoptions["nogil"]
+    assert twice(3.0) == 6.0 and njit(lambda x: twice(x) + 1.0)(3.0) == 7.0
+
+
+def test_every_kernel_entry_point_is_outer_or_inner():
+    """No numba function of satform builds the C wrapper that nothing takes (each is ``outer``,
+    ``inner``, or inlined into its callers)."""
+    import importlib
+
+    from numba.core.registry import CPUDispatcher
+    for name in ("sim.kernels", "sim.plant_kernel", "sim.vs_kernel", "sim.environment_kernels", "control.sync_kernel",
+                 "control.tracking_kernel", "control.close_pairs"):
+        module = importlib.import_module(f"satform.{name}")
+        for attr, value in vars(module).items():
+            if isinstance(value, CPUDispatcher) and value.py_func.__module__ == module.__name__:
+                options = value.targetoptions
+                assert options.get("no_cfunc_wrapper") or options.get("inline") == "always", f"{name}.{attr}"
 
 
 @pytest.mark.parametrize("make", [

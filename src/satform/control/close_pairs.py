@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from ..sim.jit import inner
+from ..sim.jit import inner, outer
 
 __all__ = ["NeighbourList", "close_pairs", "nearest_pair"]
 
@@ -36,7 +36,7 @@ _MAX_CELLS = 2 ** 20
 DENSE_CELLS_PER_POINT = 16
 
 
-@njit(cache=True)
+@outer
 def _cells(x, r, origin, n_cells):
     """The flat cell index (N,) of every point x (N, 3), cells of edge r from ``origin``."""
     key = np.empty(x.shape[0], dtype=np.int64)
@@ -64,7 +64,7 @@ def _sorted_cells(x: np.ndarray, r: float, origin: np.ndarray, n_cells: np.ndarr
     return (sorted_keys, order, *_cell_table(sorted_keys))
 
 
-@njit(cache=True)
+@outer
 def _find_pairs(x, r, sk, order, table_key, table_start, table_stop, n_cells, first, second):
     """Pairs (i, j), i < j, with |x_i − x_j| ≤ r into ``first``, ``second`` (int64, in the
     order found); returns how many there are (more than the arrays hold: call again, larger).
@@ -115,7 +115,7 @@ def _find_pairs(x, r, sk, order, table_key, table_start, table_stop, n_cells, fi
     return count
 
 
-@njit(cache=True)
+@outer
 def _counting_sort(key, cells):
     """The points in cell order (stable) and each cell's run [start, stop) in it, (cells,)."""
     start = np.zeros(cells + 1, dtype=np.int64)
@@ -153,7 +153,7 @@ def _slot_of(k, mask):
     return int((np.uint64(k) * np.uint64(11400714819323198485)) >> np.uint64(32)) & mask
 
 
-@njit(cache=True)
+@outer
 def _cell_table(sorted_keys):
     """An open-addressing hash table of the occupied cells: key (−1: empty), and the run
     [start, stop) of each in the sorted points; a power-of-two size ≥ twice the cells."""
@@ -261,7 +261,7 @@ def nearest_pair(x: np.ndarray, r: float) -> tuple[float, int, int]:
 
 
 # --------------------------------------------------------------------------- Verlet lists
-@njit(cache=True)
+@outer
 def _max_displacement(x, anchor):
     """The largest |x_p − anchor_p| over the points (m); NaN where a point is not finite."""
     worst = 0.0
@@ -275,7 +275,7 @@ def _max_displacement(x, anchor):
     return math.sqrt(worst)
 
 
-@njit(cache=True)
+@outer
 def _filter_pairs(x, first, second, r2):
     """The candidate pairs (lexicographic) within √r2 as a boolean mask, and the index of the
     closest candidate (the first on a tie; −1 when there are none) with its distance (m),

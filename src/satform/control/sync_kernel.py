@@ -38,7 +38,7 @@ from numba import njit
 from ..attitude import quat_from_mrp
 from ..sim import environment_kernels as envk
 from ..sim import kernels
-from ..sim.jit import inner, kernel_array
+from ..sim.jit import inner, kernel_array, outer
 from ..sim.kernels import (
     _chunks,
     _is_finite,
@@ -140,7 +140,7 @@ def _floor(n_q, eps, lam):
     return 1.5 + 0.25 * eps * lam * (3.0 + 4.0 * n_q + 3.0 * (n_q * n_q))
 
 
-@njit(cache=True, error_model="numpy")
+@outer(error_model="numpy")
 def advance_gain(k, dt, n_q, n_w, eps, lam, c):
     """One satellite's k_ω over one flight-software step (seed B eq. 58 with Note 1).
 
@@ -371,14 +371,14 @@ def _advance_runs(state, law, env, gravity_gradient, inertia, inertia_inv, k_w, 
 
 # The two entry points, one per value of env.gravity_gradient, each compiled only where it runs.
 # (numba.literally in one entry point retyped it up to the literal on every call: ~0.1 s a call.)
-@njit(cache=True, error_model="numpy")
+@outer(error_model="numpy")
 def _with_gravity_gradient(state, law, env, inertia, inertia_inv, k_w, u, mrp_m, w_m, k_used, normals, h, n_steps,
                            k_begin, k_end, record_every, sample_every, rec_y, rec_u, rec_mrp, rec_w, rec_k, bad_step):
     _advance_runs(state, law, env, True, inertia, inertia_inv, k_w, u, mrp_m, w_m, k_used, normals, h, n_steps,
                   k_begin, k_end, record_every, sample_every, rec_y, rec_u, rec_mrp, rec_w, rec_k, bad_step)
 
 
-@njit(cache=True, error_model="numpy")
+@outer(error_model="numpy")
 def _without_gravity_gradient(state, law, env, inertia, inertia_inv, k_w, u, mrp_m, w_m, k_used, normals, h,
                               n_steps, k_begin, k_end, record_every, sample_every, rec_y, rec_u, rec_mrp, rec_w, rec_k,
                               bad_step):

@@ -18,7 +18,7 @@ from numba import njit
 
 from ..sim import plant_kernel
 from ..sim.environment_kernels import drop_stale_numba_cache
-from ..sim.jit import inner
+from ..sim.jit import inner, outer
 from ..sim.plant_kernel import _rotate
 
 drop_stale_numba_cache(__file__, [plant_kernel.__file__])  # numba checks only this file's own source
@@ -137,7 +137,7 @@ def sq_distance(a, b):
 
 
 # --------------------------------------------------------------------------- rows
-@njit(cache=True, nogil=True)
+@outer(nogil=True)
 def rotate_in_body_rows(force, attitude, rotation, out, r0, r1):
     """f ↦ R(q) M R(q)ᵀ f (a frame-axes vector turned by M (3, 3) in body axes: seed A eqs.
     45–46) for rows r0 … r1 − 1 of force (R, 3) and attitude (R, 4) into out (R, 3); mirrors
@@ -148,7 +148,7 @@ def rotate_in_body_rows(force, attitude, rotation, out, r0, r1):
         out[r, 0], out[r, 1], out[r, 2] = rmv(R, mv(rotation, rmtv(R, vec3(force[r]))))
 
 
-@njit(cache=True, nogil=True)
+@outer(nogil=True)
 def rotate_conj_rows(attitude, v, out, r0, r1):
     """R(q)ᵀ v for rows r0 … r1 − 1 of attitude (R, 4) and v (R, 3) into out (R, 3): a
     frame-axes vector in body axes (attitude.quat_rotate of the conjugate, to the bit). No GIL."""
@@ -200,7 +200,7 @@ def inertial_rate_feed_forward(w_d, w_dot_d, q_d, w_frame):
 
 
 # --------------------------------------------------------------------------- whole swarms
-@njit(cache=True, nogil=True)
+@outer(nogil=True)
 def tracking_commands(n, position, velocity, attitude, angular_velocity, desired_position, desired_velocity,
                       desired_attitude, desired_rate, acceleration, rate_dot, mass, J, K_r, K_v, K_omega, k_q, cap,
                       natural, cancel_rates, rotating, w_frame, force, torque, r0, r1):
@@ -243,7 +243,7 @@ def formation_errors(n, position, velocity, attitude, angular_velocity, desired_
     sum_formations(n, terms, E)
 
 
-@njit(cache=True)
+@outer
 def sum_formations(n, terms, E):
     """E[m] = Σ of the terms (M·n,) of formation m, in row order."""
     for m in range(E.shape[0]):
@@ -253,7 +253,7 @@ def sum_formations(n, terms, E):
         E[m] = total
 
 
-@njit(cache=True, nogil=True)
+@outer(nogil=True)
 def formation_error_terms(position, velocity, attitude, angular_velocity, desired_position, desired_velocity,
                           desired_attitude, desired_rate, rotating, w_frame, terms, r0, r1):
     """Each row's term of :func:`formation_errors` into ``terms`` (rows r0 … r1 − 1; no GIL)."""

@@ -4,6 +4,9 @@ the one array type the kernels take.
 A cold start is numba's typing and lowering in Python (docs/architecture.md, "Cold start"), so it
 grows with every specialisation and every function compiled as its own entry point:
 
+* :func:`outer` compiles a kernel that Python calls (compiled code may call it too): numba
+  builds its CPython wrapper but not the C-callable one that nothing in satform takes (10–20 ms
+  of compiling each, measured).
 * :func:`inner` compiles a helper that only other compiled functions call. numba builds no
   CPython or C-callable wrapper for it (``no_cpython_wrapper``, ``no_cfunc_wrapper``; about a
   tenth of a second of compiling each, measured), and a call from Python is refused with a
@@ -18,9 +21,10 @@ from __future__ import annotations
 import re
 
 import numpy as np
+from numba import njit
 from numba.core.registry import CPUDispatcher
 
-__all__ = ["inner", "kernel_array", "InnerFunction"]
+__all__ = ["inner", "outer", "kernel_array", "InnerFunction"]
 
 
 class InnerFunction(CPUDispatcher):
@@ -43,6 +47,15 @@ def inner(fn=None, *, cache: bool = True, **options):
         if cache:
             dispatcher.enable_caching()
         return dispatcher
+
+    return wrap if fn is None else wrap(fn)
+
+
+def outer(fn=None, *, cache: bool = True, **options):
+    """Decorate ``fn`` as :func:`numba.njit` does (``cache``, ``nogil``, ``error_model``…), for
+    Python callers: without the C-callable wrapper (``no_cfunc_wrapper``)."""
+    def wrap(f):
+        return njit(cache=cache, no_cfunc_wrapper=True, **options)(f)
 
     return wrap if fn is None else wrap(fn)
 

@@ -27,7 +27,7 @@ import numpy as np
 from numba import njit
 
 from ..attitude import quat_from_mrp
-from .jit import inner, kernel_array
+from .jit import inner, kernel_array, outer
 
 __all__ = ["LAW_NONE", "LAW_MRP_FEEDBACK", "MRPFeedbackLaw", "run_rigid_bodies",
            "rigid_body_rk4", "warm_up"]
@@ -186,7 +186,7 @@ def _is_finite(y):
 
 
 # --------------------------------------------------------------------------- the kernel
-@njit(cache=True)
+@outer
 def rigid_body_rk4(pos, vel, att, omega, tau, inertia, inertia_inv, law, desired_quat, K, P, tau_max,
                    h, n_steps, k_begin, k_end, record_every, sample_every,
                    rec_pos, rec_vel, rec_att, rec_omega, rec_tau, bad_step):

@@ -31,7 +31,7 @@ from numba import njit
 
 from . import kernels
 from .environment_kernels import drop_stale_numba_cache
-from .jit import inner, kernel_array
+from .jit import inner, kernel_array, outer
 from .kernels import attitude_kinematics, normalize_attitude
 from .threads import over_satellites
 
@@ -224,7 +224,7 @@ def _advance(x, N, A, mass, J, Jinv, rotating, w_frame, origin, has_origin, kind
 
 # The attitude size is a constant in each entry point: numba drops the other parametrization's
 # branches and LLVM unrolls the loops over the state (the kernel 8 % faster, measured).
-@njit(cache=True, nogil=True)
+@outer(nogil=True)
 def _advance_quaternions(x, N, mass, J, Jinv, rotating, w_frame, origin, has_origin, kinds, mus, piece_h, piece_out,
                          forces, force_is_body, torques, i0, i1):
     """:func:`_advance` with quaternions (A = 4). Releases the GIL: threads may advance others."""
@@ -232,7 +232,7 @@ def _advance_quaternions(x, N, mass, J, Jinv, rotating, w_frame, origin, has_ori
              force_is_body, torques, i0, i1)
 
 
-@njit(cache=True, nogil=True)
+@outer(nogil=True)
 def _advance_mrps(x, N, mass, J, Jinv, rotating, w_frame, origin, has_origin, kinds, mus, piece_h, piece_out,
                   forces, force_is_body, torques, i0, i1):
     """:func:`_advance` with MRPs (A = 3). Releases the GIL: threads may advance others."""
@@ -253,7 +253,7 @@ def advance_pieces(x, N, A, *args) -> None:
     entry_point(A)(x, N, *args)
 
 
-@njit(cache=True, nogil=True)
+@outer(nogil=True)
 def natural_accelerations(position, velocity, rotating, w_frame, origin, has_origin, kinds, mus, out, r0, r1):
     """The acceleration with no applied force (m/s², frame axes) of rows r0 … r1 − 1 of
     position, velocity (R, 3) into out (R, 3): the force models plus a constant-rate frame's

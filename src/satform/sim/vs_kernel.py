@@ -55,7 +55,7 @@ from ..control.tracking_kernel import (
 )
 from . import kernels, plant_kernel
 from .environment_kernels import drop_stale_numba_cache
-from .jit import inner, kernel_array
+from .jit import inner, kernel_array, outer
 from .kernels import normalize_attitude
 from .plant_kernel import PlantConstants, origin_gravities
 from .plant_kernel import _derivative as _plant_derivative
@@ -116,7 +116,7 @@ def _spring_law(value, goal, rate, goal_rate, K, gamma, k):
     return -t1[0] - t2[0] - ns[0], -t1[1] - t2[1] - ns[1], -t1[2] - t2[2] - ns[2]
 
 
-@njit(cache=True)
+@outer
 def _vs_derivative(vs, E, gains, k_q, k_p, k_a, k_e, m_F, J_F, J_F_inv, goal, out, gamma):
     """The VS state's derivative (19,) into out and Γ_v, Γ_ω, Γ_ξ (3, 3, 3) into gamma (seed A
     eqs. 8, 12, formation feedback Γ = K + K_F E²); mirrors virtual_structure.vs_derivative."""
@@ -226,7 +226,7 @@ def _desired_accelerations(vs, vs_dot, offset, offset_velocity, attitude_offset,
 
 
 # --------------------------------------------------------------------------- the whole pipeline
-@njit(cache=True)
+@outer
 def evaluate_pipeline(X, N, vs_at, offset, offset_velocity, attitude_offset, rate_offset, gains, k_qF, k_p, k_a,
                       k_e, m_F, J_F, J_F_inv, goal, centripetal,
                       mass_d, J_d, K_r, K_v, K_omega, k_q, cap, cancel,
