@@ -185,13 +185,3 @@ def test_the_compiled_feed_forward_is_the_design_models_numpy_one_to_the_bit():
     inertial = build(load_scenario("swarm-reconfig", ["n_satellites=80", "reference_frame=inertial"]))
     assert inertial.model.fsw.controller.design._plant_constants is None
 
-
-def test_the_plant_kernel_has_an_entry_point_per_attitude_size():
-    """The attitude size picks a separately compiled kernel (a constant inside it); anything but
-    quaternions (4) and MRPs (3) is refused by name."""
-    from satform.sim.plant_kernel import entry_point
-
-    assert entry_point(4) is not entry_point(3)
-    assert entry_point(4).py_func.__name__ == "_advance_quaternions"
-    with pytest.raises(ValueError, match="attitude_size must be 3 .* or 4"):
-        entry_point(6)

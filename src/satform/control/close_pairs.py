@@ -41,9 +41,9 @@ def _cells(x, r, origin, n_cells):
     """The flat cell index (N,) of every point x (N, 3), cells of edge r from ``origin``."""
     key = np.empty(x.shape[0], dtype=np.int64)
     for p in range(x.shape[0]):
-        cx = int(math.floor((x[p, 0] - origin[0]) / r))
-        cy = int(math.floor((x[p, 1] - origin[1]) / r))
-        cz = int(math.floor((x[p, 2] - origin[2]) / r))
+        cx = math.floor((x[p, 0] - origin[0]) / r)  # an int64 in numba
+        cy = math.floor((x[p, 1] - origin[1]) / r)  # an int64 in numba
+        cz = math.floor((x[p, 2] - origin[2]) / r)  # an int64 in numba
         key[p] = (cx * n_cells[1] + cy) * n_cells[2] + cz
     return key
 
@@ -109,7 +109,7 @@ def _find_pairs(x, r, sk, order, table_key, table_start, table_stop, n_cells, fi
                     d2 = x[pa, 2] - x[pc, 2]
                     if d0 * d0 + d1 * d1 + d2 * d2 <= r2:
                         if count < first.shape[0]:
-                            first[count], second[count] = min(pa, pc), max(pa, pc)
+                            first[count], second[count] = (pc, pa) if pc < pa else (pa, pc)
                         count += 1
         start = stop
     return count
@@ -118,7 +118,8 @@ def _find_pairs(x, r, sk, order, table_key, table_start, table_stop, n_cells, fi
 @outer
 def _counting_sort(key, cells):
     """The points in cell order (stable) and each cell's run [start, stop) in it, (cells,)."""
-    start = np.zeros(cells + 1, dtype=np.int64)
+    start = np.empty(cells + 1, dtype=np.int64)  # np.empty as in _cells: one allocator to compile
+    start[:] = 0
     for p in range(key.shape[0]):
         start[key[p] + 1] += 1
     for c in range(cells):
@@ -150,7 +151,7 @@ def _cells_ahead():
 @inner
 def _slot_of(k, mask):
     """The first hash-table slot of cell key k (Fibonacci hashing)."""
-    return int((np.uint64(k) * np.uint64(11400714819323198485)) >> np.uint64(32)) & mask
+    return np.int64((np.uint64(k) * np.uint64(11400714819323198485)) >> np.uint64(32)) & mask
 
 
 @outer

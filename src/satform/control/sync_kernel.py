@@ -209,7 +209,7 @@ def _measure(y, ia, A, law, noise, i, mrp_m, w_m):
         n2 = mrp_m[0] * mrp_m[0] + mrp_m[1] * mrp_m[1] + mrp_m[2] * mrp_m[2]
         if n2 > 1.0:  # the shadow set, |σ^m| ≤ 1 (normalize_attitude's MRP branch, not another specialisation of it)
             for j in range(3):
-                mrp_m[j] = -mrp_m[j] / max(n2, 1e-300)
+                mrp_m[j] = -mrp_m[j] / n2  # numpy's floor of 1e-300 on n2 cannot act here
 
 
 @inner(error_model="numpy")

@@ -167,7 +167,9 @@ def tracking_force(s, v, s_d, v_d, a_d, m, K_r, K_v, cap):
     else:
         g0, g1, g2 = s_d[0] - s[0], s_d[1] - s[1], s_d[2] - s[2]
         norm = math.sqrt(g0 * g0 + g1 * g1 + g2 * g2)
-        scale = min(1.0, cap / max(norm, cap))
+        longer = cap if cap > norm else norm  # max(norm, cap), min(1, ·): Python's, without their overloads
+        ratio = cap / longer
+        scale = ratio if ratio < 1.0 else 1.0
         e = (s[0] - (s[0] + g0 * scale), s[1] - (s[1] + g1 * scale), s[2] - (s[2] + g2 * scale))
     t1 = mv(K_r, e)
     t2 = mv(K_v, (v[0] - v_d[0], v[1] - v_d[1], v[2] - v_d[2]))

@@ -97,9 +97,9 @@ def normalize_attitude(y, ia, A):
             y[ia + j] = y[ia + j] / n
     else:
         n2 = y[ia] * y[ia] + y[ia + 1] * y[ia + 1] + y[ia + 2] * y[ia + 2]
-        if n2 > 1.0:
+        if n2 > 1.0:  # (numpy's floor of 1e-300 on n2, there for its discarded branch, cannot act here)
             for j in range(3):
-                y[ia + j] = -y[ia + j] / max(n2, 1e-300)
+                y[ia + j] = -y[ia + j] / n2
 
 
 @njit(cache=True, inline="always")  # one call site: no layer of its own

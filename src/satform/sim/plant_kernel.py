@@ -35,7 +35,7 @@ from .jit import inner, kernel_array, outer
 from .kernels import attitude_kinematics, normalize_attitude
 from .threads import over_satellites
 
-__all__ = ["KERNEL", "PlantStepper", "advance_pieces", "entry_point"]
+__all__ = ["KERNEL", "PlantStepper", "advance_pieces"]
 
 drop_stale_numba_cache(__file__, [kernels.__file__])  # numba checks only this file's own source
 
@@ -60,10 +60,12 @@ def _gravity(v0, v1, v2, mu):
 def origin_gravities(origin, has_origin, kinds, mus):
     """Two-body gravity at the frame's origin for each force model (F, 3), m/s² (zeros where
     there is no origin, or for a CW model): computed once per call of a kernel, not per step."""
-    g0s = np.zeros((kinds.shape[0], 3))
+    g0s = np.empty((kinds.shape[0], 3))  # np.empty as the kernels' scratch: one allocator to compile
     for f in range(kinds.shape[0]):
         if kinds[f] == FORCE_TWO_BODY and has_origin:
             g0s[f, 0], g0s[f, 1], g0s[f, 2] = _gravity(origin[0], origin[1], origin[2], mus[f])
+        else:
+            g0s[f, 0], g0s[f, 1], g0s[f, 2] = 0.0, 0.0, 0.0
     return g0s
 
 
@@ -170,19 +172,21 @@ def _derivative_source(y, A, mass, J, Jinv, rotating, w_frame, origin, has_origi
 
 
 #: The derivative as a call (the VS pipeline's, compiled once), and inlined into the one call site
-#: of :func:`_advance`'s stage loop (about a fifth faster there; compiled inside it).
+#: of :func:`advance_pieces`' stage loop (about a fifth faster there; compiled inside it).
 _derivative = inner(_derivative_source)
 _derivative_inlined = njit(cache=True, inline="always")(_derivative_source)
 
 
-@njit(cache=True, inline="always")  # into its two entry points, with A a constant there
-def _advance(x, N, A, mass, J, Jinv, rotating, w_frame, origin, has_origin, kinds, mus,
-             piece_h, piece_out, forces, force_is_body, torques, i0, i1):
+@outer(nogil=True)
+def advance_pieces(x, N, A, mass, J, Jinv, rotating, w_frame, origin, has_origin, kinds, mus,
+                   piece_h, piece_out, forces, force_is_body, torques, i0, i1):
     """Advance satellites i0 … i1 − 1 of every run of x (B, n) in place over the pieces (P,) —
     RK4 steps of length ``piece_h[p]`` (s) with the held output ``piece_out[p]`` of the tables
     ``forces`` (M, B, N, 3) (N; body axes where ``force_is_body[m]``, else frame axes) and
     ``torques`` (M, B, N, 3) (N·m, body axes) — normalizing after each, as engine._run_rk4 does.
-    A: the attitude size (4 quaternions, 3 MRPs); mass (N,), J, Jinv (N, 3, 3)."""
+    A: the attitude size (4 quaternions, 3 MRPs, a run-time value: a constant would let LLVM unroll the
+    loops over the state, 8 % faster but 1.3 s more to compile, measured); mass (N,), J, Jinv (N, 3, 3).
+    Releases the GIL: threads may advance other satellites."""
     m = 9 + A
     y = np.empty(m)
     tmp = np.empty(m)
@@ -220,37 +224,6 @@ def _advance(x, N, A, mass, J, Jinv, rotating, w_frame, origin, has_origin, kind
                 x[b, blocks[3] + j] = y[6 + A + j]
             for j in range(A):
                 x[b, blocks[2] + j] = y[6 + j]
-
-
-# The attitude size is a constant in each entry point: numba drops the other parametrization's
-# branches and LLVM unrolls the loops over the state (the kernel 8 % faster, measured).
-@outer(nogil=True)
-def _advance_quaternions(x, N, mass, J, Jinv, rotating, w_frame, origin, has_origin, kinds, mus, piece_h, piece_out,
-                         forces, force_is_body, torques, i0, i1):
-    """:func:`_advance` with quaternions (A = 4). Releases the GIL: threads may advance others."""
-    _advance(x, N, 4, mass, J, Jinv, rotating, w_frame, origin, has_origin, kinds, mus, piece_h, piece_out, forces,
-             force_is_body, torques, i0, i1)
-
-
-@outer(nogil=True)
-def _advance_mrps(x, N, mass, J, Jinv, rotating, w_frame, origin, has_origin, kinds, mus, piece_h, piece_out,
-                  forces, force_is_body, torques, i0, i1):
-    """:func:`_advance` with MRPs (A = 3). Releases the GIL: threads may advance others."""
-    _advance(x, N, 3, mass, J, Jinv, rotating, w_frame, origin, has_origin, kinds, mus, piece_h, piece_out, forces,
-             force_is_body, torques, i0, i1)
-
-
-def entry_point(attitude_size: int):
-    """The compiled plant kernel for quaternions (4) or MRPs (3)."""
-    if attitude_size not in (3, 4):
-        raise ValueError(f"attitude_size must be 3 (MRPs) or 4 (quaternions), got {attitude_size!r}")
-    return _advance_quaternions if attitude_size == 4 else _advance_mrps
-
-
-def advance_pieces(x, N, A, *args) -> None:
-    """:func:`_advance` through the entry point compiled for the attitude size A (the arguments
-    as there; GIL released in the compiled call)."""
-    entry_point(A)(x, N, *args)
 
 
 @outer(nogil=True)
@@ -385,12 +358,12 @@ class PlantStepper:
         if not self._announced:
             self._announced = True
             from .compiled import dispatcher_will_compile, log
-            compiling = dispatcher_will_compile(entry_point(self.A))
+            compiling = dispatcher_will_compile(advance_pieces)
             if compiling:
                 log.info("compiling the numba plant kernel (the first run on this machine does it once; later runs "
                          "load it)…")
                 start = time.perf_counter()
-        over_satellites(entry_point(self.A), self.N, flat, self.N, self.mass, self.J, self.Jinv, self.rotating,
+        over_satellites(advance_pieces, self.N, flat, self.N, self.A, self.mass, self.J, self.Jinv, self.rotating,
                         self.w_frame, self.origin, self.has_origin, self.kinds, self.mus, cycle.piece_h[a:b],
                         cycle.piece_out[a:b], cycle.forces, cycle.force_is_body, cycle.torques)
         if compiling:
