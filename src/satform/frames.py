@@ -197,7 +197,9 @@ def two_body_acceleration(r_m: np.ndarray, mu: float = MU_EARTH) -> np.ndarray:
     """Point-mass gravity ``g(r) = −μ r / |r|³`` (..., 3), m/s²."""
     r = np.asarray(r_m, dtype=float)
     rn = np.linalg.norm(r, axis=-1, keepdims=True)
-    return -mu * r / rn**3
+    # |r|³ as products, not rn**3: numpy's array power is SIMD-dispatched (AVX-512's differs from
+    # libm in the last bit on some inputs), products round the same on every CPU and in numba.
+    return -mu * r / (rn * rn * rn)
 
 
 def j2_acceleration(r_inertial_m: np.ndarray, mu: float = MU_EARTH, j2: float = J2_EARTH,

@@ -52,7 +52,7 @@ FORCE_CW = 2  # −n² (s − 3 (s·r̂₀) r̂₀)
 def _gravity(v0, v1, v2, mu):
     """``−μ v / |v|³`` (3 scalars); mirrors frames.two_body_acceleration."""
     rn = math.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
-    c = math.pow(rn, 3.0)
+    c = rn * rn * rn  # as frames.two_body_acceleration: the same bits on every CPU
     return -mu * v0 / c, -mu * v1 / c, -mu * v2 / c
 
 
