@@ -54,7 +54,8 @@ def test_outer_runs_from_python_and_from_compiled_code_without_a_c_wrapper():
 
 def test_every_kernel_entry_point_is_outer_or_inner():
     """No numba function of satform builds the C wrapper that nothing takes (each is ``outer``,
-    ``inner``, or inlined into its callers)."""
+    ``inner``, or inlined into its callers), and each states its error model (numpy's): one left
+    unset would take its first caller's, and the code cached would depend on the order."""
     import importlib
 
     from numba.core.registry import CPUDispatcher
@@ -65,6 +66,43 @@ def test_every_kernel_entry_point_is_outer_or_inner():
             if isinstance(value, CPUDispatcher) and value.py_func.__module__ == module.__name__:
                 options = value.targetoptions
                 assert options.get("no_cfunc_wrapper") or options.get("inline") == "always", f"{name}.{attr}"
+                if options.get("inline") != "always":  # an inlined helper is compiled with its caller's options
+                    assert options.get("error_model") == "numpy", f"{name}.{attr}"
+
+
+def test_outer_and_inner_compile_with_numpys_error_model_unless_told_otherwise():
+    """A division by zero gives inf (as numpy does), with no raise path; a chosen model is kept."""
+    @inner
+    def _ratio(a, b, out):
+        out[0] = a / b
+
+    @outer
+    def _kernel(a, b):
+        out = np.empty(1)
+        _ratio(a, b, out)
+        return out[0]
+
+    assert _kernel(1.0, 0.0) == np.inf and _ratio.targetoptions["error_model"] == "numpy"
+    with pytest.raises(ZeroDivisionError):
+        outer(error_model="python")(lambda a, b: a / b)(1.0, 0.0)
+
+
+def test_a_kernel_cache_older_than_the_compile_options_is_dropped(tmp_path):
+    """sim/jit.py sets every kernel's compile options: a cache index older than it goes, with no
+    other dependency named; a newer one stays."""
+    import os
+
+    from satform.sim import jit
+    module = tmp_path / "kernel_module.py"
+    module.write_text("")
+    (tmp_path / "__pycache__").mkdir()
+    old = tmp_path / "__pycache__" / "kernel_module.f-1.py311.nbi"
+    new = tmp_path / "__pycache__" / "kernel_module.g-2.py311.nbi"
+    old.write_text(""), new.write_text("")
+    options_time = os.stat(jit.__file__).st_mtime
+    os.utime(old, (options_time - 60.0, options_time - 60.0))
+    assert jit.drop_stale_numba_cache(str(module)) == 1
+    assert not old.exists() and new.exists()
 
 
 @pytest.mark.parametrize("make", [

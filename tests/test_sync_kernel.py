@@ -360,8 +360,10 @@ def test_warm_up_compiles_or_loads_the_kernel(monkeypatch):
 
 
 def test_stale_cache_index_is_dropped_when_a_dependency_is_newer(tmp_path):
-    from satform.sim.environment_kernels import drop_stale_numba_cache
+    from satform.sim import jit
+    from satform.sim.jit import drop_stale_numba_cache
 
+    t = os.stat(jit.__file__).st_mtime  # the compile options' file is a dependency of every kernel
     module, dep, cache = tmp_path / "kern.py", tmp_path / "dep.py", tmp_path / "__pycache__"
     cache.mkdir()
     for p in (module, dep):
@@ -369,9 +371,9 @@ def test_stale_cache_index_is_dropped_when_a_dependency_is_newer(tmp_path):
     old, other = cache / "kern.f-10.py311.nbi", cache / "other.f-3.py311.nbi"
     for p in (old, other, cache / "kern.f-10.py311.1.nbc"):
         p.write_text("")
-        os.utime(p, (1000.0, 1000.0))
-    os.utime(dep, (500.0, 500.0))
+        os.utime(p, (t + 2.0, t + 2.0))
+    os.utime(dep, (t + 1.0, t + 1.0))
     assert drop_stale_numba_cache(str(module), [str(dep)]) == 0 and old.exists()  # cache newer than dep
-    os.utime(dep, (2000.0, 2000.0))
+    os.utime(dep, (t + 3.0, t + 3.0))
     assert drop_stale_numba_cache(str(module), [str(dep)]) == 1
     assert not old.exists() and other.exists()  # only this module's index

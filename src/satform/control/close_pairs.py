@@ -25,9 +25,11 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from ..sim.jit import inner, outer
+from ..sim.jit import drop_stale_numba_cache, inner, outer
 
 __all__ = ["NeighbourList", "close_pairs", "nearest_pair"]
+
+drop_stale_numba_cache(__file__)  # compiled with sim.jit's options: dropped when they change
 
 #: Cells per axis beyond which the flat cell index could overflow int64 (the caller falls back).
 _MAX_CELLS = 2 ** 20

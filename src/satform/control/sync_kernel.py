@@ -38,7 +38,7 @@ from numba import njit
 from ..attitude import quat_from_mrp
 from ..sim import environment_kernels as envk
 from ..sim import kernels
-from ..sim.jit import inner, kernel_array, outer
+from ..sim.jit import drop_stale_numba_cache, inner, kernel_array, outer
 from ..sim.kernels import (
     _chunks,
     _is_finite,
@@ -50,7 +50,7 @@ from . import attitude_sync
 from .attitude_sync import _NEAR, advance_k_omega
 
 # _NEAR is compiled in as a constant: a change in attitude_sync.py must drop the cache too
-envk.drop_stale_numba_cache(__file__, [kernels.__file__, envk.__file__, attitude_sync.__file__])
+drop_stale_numba_cache(__file__, [kernels.__file__, envk.__file__, attitude_sync.__file__])
 
 __all__ = ["LAW_ADAPTIVE", "LAW_PD", "SATURATION", "SyncLawArrays", "advance_gain", "sample_law",
            "attitude_sync_rk4", "entry_point", "run_attitude_sync", "warm_up"]

@@ -17,8 +17,7 @@ import numpy as np
 from numba import njit
 
 from ..sim import plant_kernel
-from ..sim.environment_kernels import drop_stale_numba_cache
-from ..sim.jit import inner, outer
+from ..sim.jit import drop_stale_numba_cache, inner, outer
 from ..sim.plant_kernel import _rotate
 
 drop_stale_numba_cache(__file__, [plant_kernel.__file__])  # numba checks only this file's own source

@@ -11,53 +11,25 @@ on them agrees with the numpy path to round-off; the RK4 step is
 times t, t + h/2, t + h.
 
 A kernel calling these functions from another module is cached by numba with them compiled in,
-and numba checks only the kernel's own source file for changes: :func:`drop_stale_numba_cache`
-(run at import by each kernel module: this one, the seed B, plant, tracking and VS kernels) removes a module's
-cache index when a module it compiles in is newer, for numba's default cache location
-(``__pycache__`` beside the source; with ``NUMBA_CACHE_DIR`` set, clear that directory after
-editing these files).
+and numba checks only the kernel's own source file for changes:
+:func:`satform.sim.jit.drop_stale_numba_cache` (run at import by each kernel module) removes a
+module's cache index when a module it compiles in is newer.
 """
 
 from __future__ import annotations
 
 import math
-import time
-from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
 from numba import njit
 
 from . import kernels
-from .jit import inner
+from .jit import drop_stale_numba_cache, inner
 from .kernels import _derivative, normalize_attitude
 
 __all__ = ["drop_stale_numba_cache", "EnvironmentArrays", "environment_arrays", "quaternion_of",
            "stage_environment", "rk4_step_satellites"]
-
-
-def drop_stale_numba_cache(module_file: str, dependencies: list[str]) -> int:
-    """Remove ``module_file``'s numba cache index files that are older than any of the
-    ``dependencies`` (source files whose njit functions it compiles in), so that numba compiles
-    it again instead of loading machine code built from their old versions.
-
-    Only numba's default cache location is handled (``__pycache__`` beside ``module_file``);
-    a dependency dated in the future (clock skew) is ignored rather than recompiling every time.
-    Returns the number of index files removed.
-    """
-    source = Path(module_file)
-    newest = max(Path(d).stat().st_mtime for d in dependencies)
-    if newest > time.time():
-        return 0
-    removed = 0
-    for index in (source.parent / "__pycache__").glob(f"{source.stem}.*.nbi"):
-        try:
-            if index.stat().st_mtime < newest:
-                index.unlink()
-                removed += 1
-        except OSError:  # gone already (another process), or a read-only install
-            pass
-    return removed
 
 
 drop_stale_numba_cache(__file__, [kernels.__file__])

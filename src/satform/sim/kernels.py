@@ -27,10 +27,12 @@ import numpy as np
 from numba import njit
 
 from ..attitude import quat_from_mrp
-from .jit import inner, kernel_array, outer
+from .jit import drop_stale_numba_cache, inner, kernel_array, outer
 
 __all__ = ["LAW_NONE", "LAW_MRP_FEEDBACK", "MRPFeedbackLaw", "run_rigid_bodies",
            "rigid_body_rk4", "warm_up"]
+
+drop_stale_numba_cache(__file__)  # compiled with sim.jit's options: dropped when they change
 
 LAW_NONE = 0  # zero force and torque
 LAW_MRP_FEEDBACK = 1  # satform.control.mrp_feedback.mrp_feedback_torque

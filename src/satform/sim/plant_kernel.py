@@ -30,8 +30,7 @@ import numpy as np
 from numba import njit
 
 from . import kernels
-from .environment_kernels import drop_stale_numba_cache
-from .jit import inner, kernel_array, outer
+from .jit import drop_stale_numba_cache, inner, kernel_array, outer
 from .kernels import attitude_kinematics, normalize_attitude
 from .threads import over_satellites
 

@@ -54,8 +54,7 @@ from ..control.tracking_kernel import (
     vec3,
 )
 from . import kernels, plant_kernel
-from .environment_kernels import drop_stale_numba_cache
-from .jit import inner, kernel_array, outer
+from .jit import drop_stale_numba_cache, inner, kernel_array, outer
 from .kernels import normalize_attitude
 from .plant_kernel import PlantConstants, origin_gravities
 from .plant_kernel import _derivative as _plant_derivative
