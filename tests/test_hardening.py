@@ -165,6 +165,81 @@ def test_a_whole_write_removes_what_ended_processes_left(cli, tmp_path):
     assert not any(p.exists() for p in left) and all(p.is_dir() for p in kept)
 
 
+def _written_run(out: Path) -> list[str]:
+    """The files of a whole run directory, checked against its manifest."""
+    files = sorted(str(p.relative_to(out)) for p in out.rglob("*") if p.is_file())
+    assert set(files) == set(json.loads((out / MANIFEST).read_text())["files"]) | {MANIFEST}, files
+    return files
+
+
+def test_an_empty_mount_point_is_written_inside_not_renamed(cli, tmp_path, monkeypatch):
+    """A mount point (a container's volume) cannot be renamed: the run is written inside it, in
+    .incomplete-PID, and moved up at the end, the manifest last; nothing is left beside it."""
+    import satform.outputs
+    out = tmp_path / "volume"
+    out.mkdir()
+    real_ismount = os.path.ismount
+    monkeypatch.setattr(satform.outputs.os.path, "ismount", lambda p: Path(p) == out or real_ismount(p))
+    staged = []
+    real_save = satform.Result.save
+
+    def save(self, path):
+        staged.append(Path(path))
+        return real_save(self, path)
+    monkeypatch.setattr(satform.Result, "save", save)
+    assert cli("run", "tumbling", "--set", "duration_s=1", "--out", out, "--no-report").exit_code == 0
+    assert staged[0].parent == out and staged[0].name.startswith(".incomplete-")
+    assert "summary.json" in _written_run(out) and sorted(p.name for p in tmp_path.iterdir()) == ["volume"]
+
+
+def test_an_empty_directory_that_refuses_a_rename_is_filled(cli, tmp_path, monkeypatch):
+    """os.replace of the empty target fails (busy, as a bind mount): the finished run is moved
+    into it instead, and what the write staged beside it goes."""
+    import errno
+
+    import satform.outputs
+    out = tmp_path / "busy"
+    out.mkdir()
+    real_replace = os.replace
+
+    def replace(src, dst):
+        if Path(src) == out:
+            raise OSError(errno.EBUSY, "Device or resource busy")
+        return real_replace(src, dst)
+    monkeypatch.setattr(satform.outputs.os, "replace", replace)
+    assert cli("run", "tumbling", "--set", "duration_s=1", "--out", out, "--no-report").exit_code == 0
+    assert "result.nc" in _written_run(out) and sorted(p.name for p in tmp_path.iterdir()) == ["busy"]
+
+
+def test_an_empty_directory_holding_only_an_ended_writes_leftover_is_taken(cli, tmp_path):
+    """.incomplete-PID of a process that has ended (an interrupted write inside) does not make the
+    directory someone else's; it goes once the run is whole. A live process's is refused."""
+    ended = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
+    out = tmp_path / "out"
+    (out / f".incomplete-{int(ended.stdout)}").mkdir(parents=True)
+    assert cli("run", "tumbling", "--set", "duration_s=1", "--out", out, "--no-report").exit_code == 0
+    assert not any(p.name.startswith(".incomplete-") for p in out.iterdir())
+    busy = tmp_path / "busy"
+    (busy / f".incomplete-{os.getppid()}").mkdir(parents=True)
+    res = cli("run", "tumbling", "--set", "duration_s=1", "--out", busy, "--no-report")
+    assert res.exit_code == 2 and "holds files satform did not write" in res.text, res.text
+
+
+def test_a_folder_written_by_result_save_may_be_replaced_by_a_run(cli, tmp_path):
+    """Result.save names its files in the manifest: the folder is satform's, and a run replaces it;
+    a user's file added beside them still stops the replacement."""
+    out = tmp_path / "saved"
+    satform.simulate(load_scenario("tumbling", ["duration_s=1"])).save(out)
+    assert _written_run(out) == [MANIFEST, "result.nc", "summary.json"]
+    assert cli("run", "tumbling", "--set", "duration_s=1", "--out", out, "--no-report").exit_code == 0
+    assert "scenario.toml" in _written_run(out)
+    (out / "notes.txt").write_text("mine")
+    satform.simulate(load_scenario("tumbling", ["duration_s=1"])).save(out)  # into the run: its files stay listed
+    assert "scenario.toml" in json.loads((out / MANIFEST).read_text())["files"]
+    res = cli("run", "tumbling", "--set", "duration_s=1", "--out", out, "--no-report")
+    assert res.exit_code == 2 and "notes.txt" in res.text, res.text
+
+
 # ----------------------------------------------------------------------------- input files
 @pytest.mark.parametrize("content, reason", [
     (bytes(range(256)), "a binary file"),

@@ -308,7 +308,9 @@ def test_apply_overrides_on_raw_data(scenario_data):
     ("duration_s=-1", "duration_s: must be greater than 0"),
     ("duration_s=nan", "duration_s: must be a finite number"),
     ("orbit.altitud_m=1", "orbit.altitud_m: unknown key"),
-    ("orbit.altitude_m=abc", "orbit.altitude_m: must be a valid number"),
+    ("orbit.altitude_m=abc", "orbit.altitude_m: must be a valid number (got the string 'abc')"),
+    ("satellite_defaults.mas_kg=3", "satellite_defaults.mas_kg: unknown key of [satellite_defaults]; did you "
+                                    "mean 'mass_kg'?"),
     ("satellites.3.mass_kg=1", "--set satellites.3"),  # only two satellites
     ("satellites.0.mass_kg=1", "--set satellites.0"),  # numbered from 1
     ("satellites.x.mass_kg=1", "--set satellites.x"),
@@ -469,17 +471,17 @@ def test_free_builtin_runs_end_to_end(name, tmp_path):
     components = json.loads(ds.attrs["components"])
     assert components["controller"] == "none" and components["actuators"] == "ideal"
 
-    # Result.save: result.nc and summary.json, atomically (no temporary files left)
+    # Result.save: result.nc and summary.json, atomically (no temporary files left), named in the manifest
     out = tmp_path / "run"
     result.save(out)
-    assert sorted(p.name for p in out.iterdir()) == ["result.nc", "summary.json"]
+    assert sorted(p.name for p in out.iterdir()) == [".satform-run.json", "result.nc", "summary.json"]
     assert json.loads((out / "summary.json").read_text()) == json.loads(json.dumps(summary))
     with xr.open_dataset(out / "result.nc", engine="h5netcdf") as back:
         np.testing.assert_array_equal(back.position.values, ds.position.values)
         assert back.attrs["reference_frame"] == sc.reference_frame
         assert back.attitude.attrs["units"] == "1"
     result.save(out)  # overwriting is fine too
-    assert sorted(p.name for p in out.iterdir()) == ["result.nc", "summary.json"]
+    assert sorted(p.name for p in out.iterdir()) == [".satform-run.json", "result.nc", "summary.json"]
 
 
 def test_atomic_write_leaves_nothing_on_failure(tmp_path):

@@ -7,7 +7,9 @@
 * :func:`write_outputs` writes everything into ``.NAME.incomplete-PID`` beside it and moves it
   into place at the end (an earlier run there is replaced whole, so no stale figure of it is
   left): an interrupted write leaves the old directory, or the clearly marked incomplete one
-  (deleted by the next whole write there, once the process that left it has ended);
+  (deleted by the next whole write there, once the process that left it has ended). An empty
+  ``--out`` that cannot be renamed (a mount point) or has no writable parent is written inside,
+  in ``.incomplete-PID``, and filled at the end, the manifest last;
 * :func:`check_run_dir` says whether ``satform report DIR`` can rebuild a run's figures.
 
 Every file is written atomically with the permissions of a normal file (0644 under umask 022).
@@ -21,8 +23,8 @@ import shutil
 import tempfile
 from pathlib import Path
 
-__all__ = ["OutputError", "MANIFEST", "check_out_dir", "check_run_dir", "write_outputs", "build_figures_and_report",
-           "rebuild_report"]
+__all__ = ["OutputError", "MANIFEST", "add_to_manifest", "check_out_dir", "check_run_dir", "write_outputs",
+           "build_figures_and_report", "rebuild_report"]
 
 MANIFEST = ".satform-run.json"
 
@@ -50,9 +52,11 @@ def check_out_dir(path: Path | str, marker: str = MANIFEST,
     base = _nearest_existing(path.parent if not path.exists() else path)
     if not base.is_dir():
         raise OutputError(f"--out {str(path)!r}: {str(base)!r} is a file, so no directory can be made under it")
-    parent = path.parent if path.exists() else base
-    _probe_writable(path, parent)
-    if path.is_dir() and any(path.iterdir()) and not (path / marker).is_file():
+    if _empty_dir(path):  # written into, or (where it can be) replaced whole: it must take files itself
+        _probe_writable(path, path)
+    else:
+        _probe_writable(path, path.parent if path.exists() else base)
+    if path.is_dir() and not _empty_dir(path) and not (path / marker).is_file():
         for other, what in ((MANIFEST, "a satform run directory"), ("campaign.toml", "a satform campaign directory")):
             if other != marker and (path / other).is_file():
                 raise OutputError(f"--out {str(path)!r}: is {what}, not {reuse}; give a new or empty directory")
@@ -82,6 +86,17 @@ def _check_only_ours(path: Path) -> None:
         shown = ", ".join(added[:3]) + (f" and {len(added) - 3} more" if len(added) > 3 else "")
         raise OutputError(f"--out {str(path)!r}: a satform run directory, but it now also holds files satform did not "
                           f"write ({shown}); replacing the run would delete them: move them, or give another directory")
+
+
+def _empty_dir(path: Path) -> bool:
+    """An existing directory holding nothing, or only what an ended write into it left
+    (``.incomplete-PID``)."""
+    return path.is_dir() and all(_abandoned_in_place(p) for p in path.iterdir())
+
+
+def _abandoned_in_place(entry: Path) -> bool:
+    kind, _, pid = entry.name.rpartition("-")
+    return kind == ".incomplete" and pid.isdigit() and not _process_alive(int(pid))
 
 
 def _probe_writable(path: Path, parent: Path) -> None:
@@ -136,7 +151,7 @@ def write_outputs(result, out_dir: Path, *, report: bool = True, components=()) 
 
     out_dir = check_out_dir(out_dir)
     out_dir.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out_dir.parent / f".{out_dir.name}.incomplete-{os.getpid()}"
+    tmp = _staging_dir(out_dir)
     if tmp.exists():
         shutil.rmtree(tmp)
     result.save(tmp)
@@ -146,17 +161,56 @@ def write_outputs(result, out_dir: Path, *, report: bool = True, components=()) 
     _swap_in(tmp, out_dir)
 
 
+def _staging_dir(out_dir: Path) -> Path:
+    """Where a run is written before it is moved into place: ``.NAME.incomplete-PID`` beside
+    ``out_dir``; inside it (``.incomplete-PID``) when it is an empty directory that cannot be
+    renamed or has no writable parent — a mount point (a container's volume), or a user's folder
+    under a root-owned one."""
+    name = f"incomplete-{os.getpid()}"
+    if _empty_dir(out_dir):
+        try:
+            _probe_writable(out_dir, out_dir.parent)
+        except OutputError:
+            return out_dir / f".{name}"
+        if os.path.ismount(out_dir):
+            return out_dir / f".{name}"
+    return out_dir.parent / f".{out_dir.name}.{name}"
+
+
 def _swap_in(tmp: Path, out_dir: Path) -> None:
     """Put the finished directory ``tmp`` at ``out_dir`` (replacing an earlier run there)."""
+    if tmp.parent == out_dir:
+        _move_into(tmp, out_dir)
+        return
     old = None
     if out_dir.exists():
         old = out_dir.parent / f".{out_dir.name}.replaced-{os.getpid()}"
-        os.replace(out_dir, old)
+        try:
+            os.replace(out_dir, old)
+        except OSError:  # an empty directory that cannot be renamed (busy, immutable): fill it instead
+            if not _empty_dir(out_dir):
+                raise
+            _move_into(tmp, out_dir)
+            _remove_abandoned(out_dir)
+            return
     os.replace(tmp, out_dir)
     os.chmod(out_dir, 0o777 & ~_umask())
     if old is not None:
         shutil.rmtree(old, ignore_errors=True)
     _remove_abandoned(out_dir)
+
+
+def _move_into(tmp: Path, out_dir: Path) -> None:
+    """Move the finished run in ``tmp`` into the empty directory ``out_dir``, its manifest last
+    (until then the directory is no run of satform's), then remove ``tmp`` and what ended writes
+    left inside ``out_dir``."""
+    entries = sorted(tmp.iterdir(), key=lambda p: p.name == MANIFEST)
+    for entry in entries:
+        shutil.move(str(entry), str(out_dir / entry.name))  # a rename where it can be, else a copy
+    tmp.rmdir()
+    for entry in out_dir.iterdir():
+        if _abandoned_in_place(entry):
+            shutil.rmtree(entry, ignore_errors=True)
 
 
 def _remove_abandoned(out_dir: Path) -> None:
@@ -196,6 +250,17 @@ def rebuild_report(run_dir: Path) -> None:
     theirs = set(_files(run_dir)) - _manifest_files(run_dir)
     build_figures_and_report(run_dir)
     _write_manifest(run_dir, [f for f in _files(run_dir) if f not in theirs and f != MANIFEST])
+
+
+def add_to_manifest(run_dir: Path, files: list[str]) -> None:
+    """Record ``files`` (relative names) as satform's in ``run_dir``'s manifest, with those it
+    lists already (``Result.save`` into a folder: ``satform run --out`` may then replace it)."""
+    run_dir = Path(run_dir)
+    try:
+        known = _manifest_files(run_dir) - {MANIFEST} if (run_dir / MANIFEST).is_file() else set()
+    except OutputError:  # damaged: what is known now is the files just written
+        known = set()
+    _write_manifest(run_dir, sorted(known | set(files)))
 
 
 def _write_manifest(run_dir: Path, files: list[str]) -> None:

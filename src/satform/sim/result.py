@@ -106,7 +106,10 @@ class Result:
     extras: dict = field(default_factory=dict)
 
     def save(self, directory: Path) -> None:
-        """Write ``result.nc`` and ``summary.json`` into ``directory`` atomically."""
+        """Write ``result.nc`` and ``summary.json`` into ``directory`` atomically, and name them
+        in its manifest as satform's (so that ``satform run --out`` may replace them)."""
+        from ..outputs import add_to_manifest
         directory = Path(directory)
         atomic_write(directory / "result.nc", lambda p: self.dataset.to_netcdf(p, engine="h5netcdf"))
         atomic_write_text(directory / "summary.json", strict_json(self.summary))
+        add_to_manifest(directory, ["result.nc", "summary.json"])
