@@ -224,7 +224,8 @@ def _unknown_key(loc: str, tag, table) -> str:
     keys = _keys_of(tag, table)
     parts = loc.split(".")
     if tag is None:
-        model = _model_at(parts[:-1])
+        # [satellite_defaults] holds a satellite's keys (applied under each [[satellites]] entry)
+        model = _model_at(["satellites", *parts[1:-1]] if parts[0] == "satellite_defaults" else parts[:-1])
         if model is not None:
             keys = [k for k in model.model_fields if k != "type"]
     elif keys and table in parts:  # a table inside the component's (guidance.gains.K_rr)
@@ -262,8 +263,16 @@ def _plain(e: dict) -> str:
         return "must be a table"
     if kind == "missing":
         return "missing (required)"
-    msg = e["msg"].removeprefix("Value error, ")
-    return msg.replace("Input should be", "must be")
+    msg = e["msg"].removeprefix("Value error, ").replace("Input should be", "must be")
+    if kind.endswith(("_parsing", "_type")) and "input" in e:  # a wrong type: show what was given
+        msg += f" (got {_shown(e['input'])})"
+    return msg
+
+
+def _shown(value) -> str:
+    """A value as the error shows it: a string quoted and named as one (TOML "600" is not 600)."""
+    text = repr(value) if len(repr(value)) <= 40 else repr(value)[:37] + "..."
+    return f"the string {text}" if isinstance(value, str) else text
 
 
 def _error_lines(errors: list[dict]) -> list[str]:
