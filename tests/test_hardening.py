@@ -187,9 +187,14 @@ def test_an_empty_mount_point_is_written_inside_not_renamed(cli, tmp_path, monke
         staged.append(Path(path))
         return real_save(self, path)
     monkeypatch.setattr(satform.Result, "save", save)
-    assert cli("run", "tumbling", "--set", "duration_s=1", "--out", out, "--no-report").exit_code == 0
+    assert cli("run", "tumbling", "--set", "duration_s=1", "--out", out).exit_code == 0
     assert staged[0].parent == out and staged[0].name.startswith(".incomplete-")
-    assert "summary.json" in _written_run(out) and sorted(p.name for p in tmp_path.iterdir()) == ["volume"]
+    assert "report.html" in _written_run(out) and sorted(p.name for p in tmp_path.iterdir()) == ["volume"]
+    # a run there is replaced in place: the earlier run's files go (no report now), none of it is left
+    assert cli("run", "tumbling", "--set", "duration_s=2", "--out", out, "--no-report").exit_code == 0
+    assert staged[1].parent == out and "report.html" not in _written_run(out)
+    assert "duration_s = 2" in (out / "scenario.toml").read_text()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["volume"]
 
 
 def test_an_empty_directory_that_refuses_a_rename_is_filled(cli, tmp_path, monkeypatch):

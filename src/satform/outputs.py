@@ -81,7 +81,7 @@ def _check_only_ours(path: Path) -> None:
     """A run directory is replaced whole: refuse it when files were added to it since (a user's
     notes or analysis), naming them, so that nothing of theirs is deleted."""
     ours = _manifest_files(path)
-    added = [f for f in _files(path) if f not in ours]
+    added = [f for f in _files(path) if f not in ours and not _abandoned_in_place(path / Path(f).parts[0])]
     if added:
         shown = ", ".join(added[:3]) + (f" and {len(added) - 3} more" if len(added) > 3 else "")
         raise OutputError(f"--out {str(path)!r}: a satform run directory, but it now also holds files satform did not "
@@ -157,17 +157,17 @@ def write_outputs(result, out_dir: Path, *, report: bool = True, components=()) 
     result.save(tmp)
     atomic_write_text(tmp / "scenario.toml", scenario_toml(result.scenario))
     build_figures_and_report(tmp, report=report, dataset=result.dataset, components=components)
-    _write_manifest(tmp, _files(tmp))
+    _write_manifest(tmp, [f for f in _files(tmp) if f != MANIFEST])
     _swap_in(tmp, out_dir)
 
 
 def _staging_dir(out_dir: Path) -> Path:
     """Where a run is written before it is moved into place: ``.NAME.incomplete-PID`` beside
-    ``out_dir``; inside it (``.incomplete-PID``) when it is an empty directory that cannot be
-    renamed or has no writable parent — a mount point (a container's volume), or a user's folder
-    under a root-owned one."""
+    ``out_dir``; inside it (``.incomplete-PID``) when it is an empty directory or a run directory
+    that cannot be renamed or has no writable parent — a mount point (a container's volume), or a
+    user's folder under a root-owned one."""
     name = f"incomplete-{os.getpid()}"
-    if _empty_dir(out_dir):
+    if _empty_dir(out_dir) or (out_dir / MANIFEST).is_file():
         try:
             _probe_writable(out_dir, out_dir.parent)
         except OutputError:
@@ -187,9 +187,7 @@ def _swap_in(tmp: Path, out_dir: Path) -> None:
         old = out_dir.parent / f".{out_dir.name}.replaced-{os.getpid()}"
         try:
             os.replace(out_dir, old)
-        except OSError:  # an empty directory that cannot be renamed (busy, immutable): fill it instead
-            if not _empty_dir(out_dir):
-                raise
+        except OSError:  # a directory that cannot be renamed (busy): fill it instead
             _move_into(tmp, out_dir)
             _remove_abandoned(out_dir)
             return
@@ -201,13 +199,20 @@ def _swap_in(tmp: Path, out_dir: Path) -> None:
 
 
 def _move_into(tmp: Path, out_dir: Path) -> None:
-    """Move the finished run in ``tmp`` into the empty directory ``out_dir``, its manifest last
-    (until then the directory is no run of satform's), then remove ``tmp`` and what ended writes
+    """Move the finished run in ``tmp`` into ``out_dir`` — empty, or an earlier run whose files
+    (only satform's, as check_out_dir made sure) are removed first — its manifest last: until
+    then the directory is no whole run of satform's. Then remove ``tmp`` and what ended writes
     left inside ``out_dir``."""
-    entries = sorted(tmp.iterdir(), key=lambda p: p.name == MANIFEST)
-    for entry in entries:
-        shutil.move(str(entry), str(out_dir / entry.name))  # a rename where it can be, else a copy
-    tmp.rmdir()
+    if (out_dir / MANIFEST).is_file():
+        for name in sorted(_manifest_files(out_dir) - {MANIFEST}):
+            (out_dir / name).unlink(missing_ok=True)
+        for folder in sorted((p for p in out_dir.rglob("*") if p.is_dir()), key=lambda p: -len(p.parts)):
+            if folder != tmp and tmp not in folder.parents and not any(folder.iterdir()):
+                folder.rmdir()  # figures/ of the earlier run, now empty
+    for name in sorted(_files(tmp), key=lambda f: f == MANIFEST):
+        (out_dir / name).parent.mkdir(parents=True, exist_ok=True)
+        shutil.move(str(tmp / name), str(out_dir / name))  # a rename where it can be, else a copy
+    shutil.rmtree(tmp)
     for entry in out_dir.iterdir():
         if _abandoned_in_place(entry):
             shutil.rmtree(entry, ignore_errors=True)
