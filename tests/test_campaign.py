@@ -316,3 +316,18 @@ def test_a_per_satellite_metric_of_a_swarm_gets_one_pooled_histogram(tmp_path):
     names = sorted(p.name for p in write_histograms(table, aggregate_statistics(table), tmp_path))
     assert names == ["hist_delta_v_m_s.all.png", "hist_final_error_m.1.png", "hist_final_error_m.2.png",
                      "hist_final_error_m.3.png"]
+
+
+def test_satellite_numbers_get_no_statistics():
+    """The closest pair's and the farthest satellite's numbers are identifiers: aggregate.json has
+    no median of them (nor a histogram); the distance beside them keeps its statistics."""
+    import pandas as pd
+
+    from satform.campaign_outputs import aggregate_statistics, histogram_columns
+    table = pd.DataFrame({"run": [0, 1, 2], "seed": [5, 6, 7], "error": ["", "", ""],
+                          "min_pair.1": [1, 2, 1], "min_pair.2": [3, 3, 2], "max_deviation_sat": [2, 1, 3],
+                          "min_pairwise_distance_m": [0.5, 0.7, 0.6]})
+    metrics = aggregate_statistics(table)["metrics"]
+    assert set(metrics) == {"min_pairwise_distance_m"} and metrics["min_pairwise_distance_m"]["median"] == 0.6
+    assert histogram_columns(table) == ["min_pairwise_distance_m"]
+

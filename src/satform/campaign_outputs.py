@@ -125,9 +125,15 @@ def merge_chunks(out_dir: Path, n_chunks: int, runs: int) -> pd.DataFrame:
 
 
 # ------------------------------------------------------------------ statistics
+#: Metrics that number satellites (the closest pair, the satellite farthest off): no statistics
+#: or histograms of them — a median of satellite numbers means nothing.
+SATELLITE_NUMBERS = ("min_pair", "max_deviation_sat")
+
+
 def _stat_columns(table: pd.DataFrame) -> list[str]:
     return [c for c in table.columns if c not in ID_COLUMNS and pd.api.types.is_numeric_dtype(table[c])
-            and not pd.api.types.is_bool_dtype(table[c]) and not c.startswith(SWEPT_PREFIX)]
+            and not pd.api.types.is_bool_dtype(table[c]) and not c.startswith(SWEPT_PREFIX)
+            and c.split(".")[0] not in SATELLITE_NUMBERS]
 
 
 def _stats(values: np.ndarray) -> dict:

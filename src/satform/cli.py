@@ -265,8 +265,11 @@ def _progress_bar(console, what: str = "campaign", unit: str = "runs"):
 
 def _aggregate_table(result: CampaignResult):
     from rich.table import Table
+    points = len(result.aggregate.get("sweep", ()))
     table = Table(title=f"{result.aggregate['runs']} runs ({result.aggregate['runs_failed']} failed) "
-                        f"in {result.wall_time_s:.1f} s")
+                        f"in {result.wall_time_s:.1f} s"
+                        + (f", all {points} grid points pooled (each point: report.html, aggregate.json "
+                           "'sweep')" if points else ""))
     for col in ("metric", "median", "p5", "p95", "missing"):
         table.add_column(col, justify="left" if col == "metric" else "right")
     stats = result.aggregate["metrics"]
