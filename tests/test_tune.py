@@ -272,6 +272,24 @@ def test_cli_tune_and_its_errors(tmp_path):
 
 
 @pytest.mark.slow
+def test_a_trial_killed_after_its_run_but_before_its_result_is_not_counted():
+    """SIGKILL between a trial's "simulated" mark and its tell leaves it running: on resume it is
+    marked interrupted, asked again, and not counted towards the budget (that race made the
+    resumed tune below end one completed trial short)."""
+    import optuna
+
+    from satform.tune.runner import _requeue_interrupted, simulated_trials
+    study = optuna.create_study()
+    done = study.ask({"x": optuna.distributions.FloatDistribution(0.0, 1.0)})
+    done.set_user_attr("simulated", True)
+    study.tell(done, 1.0)
+    killed = study.ask({"x": optuna.distributions.FloatDistribution(0.0, 1.0)})
+    killed.set_user_attr("simulated", True)  # the process dies here
+    assert simulated_trials(study) == 2
+    assert _requeue_interrupted(study) == 1 and simulated_trials(study) == 1
+    assert study.get_trials(deepcopy=False)[-1].state.name == "WAITING"  # asked again, same values
+
+
 def test_a_killed_tune_resumes_without_rerunning_completed_trials(tmp_path):
     """A tune killed with SIGKILL mid-search: the same command again keeps every completed trial
     (same values, same objective) and runs only up to the budget."""

@@ -391,8 +391,10 @@ def _requeue_interrupted(study) -> int:
 
 
 def simulated_trials(study) -> int:
-    """Trials that ran (completed or failed in a run): what the budget counts."""
-    return sum(1 for t in study.get_trials(deepcopy=False) if t.user_attrs.get("simulated"))
+    """Trials that ran (completed or failed in a run): what the budget counts. Not an interrupted
+    one (a kill can land after its run, before its result is told): it is asked again."""
+    return sum(1 for t in study.get_trials(deepcopy=False)
+               if t.user_attrs.get("simulated") and not t.user_attrs.get("interrupted"))
 
 
 def _tell_prepared_infeasible(study, inputs: TuneInputs, prepared: Prepared) -> None:
