@@ -52,11 +52,12 @@ def check_out_dir(path: Path | str, marker: str = MANIFEST,
     base = _nearest_existing(path.parent if not path.exists() else path)
     if not base.is_dir():
         raise OutputError(f"--out {str(path)!r}: {str(base)!r} is a file, so no directory can be made under it")
-    if _empty_dir(path):  # written into, or (where it can be) replaced whole: it must take files itself
+    empty = _empty_dir(path)
+    if empty:  # written into, or (where it can be) replaced whole: it must take files itself
         _probe_writable(path, path)
     else:
         _probe_writable(path, path.parent if path.exists() else base)
-    if path.is_dir() and not _empty_dir(path) and not (path / marker).is_file():
+    if path.is_dir() and not empty and not (path / marker).is_file():
         for other, what in ((MANIFEST, "a satform run directory"), ("campaign.toml", "a satform campaign directory")):
             if other != marker and (path / other).is_file():
                 raise OutputError(f"--out {str(path)!r}: is {what}, not {reuse}; give a new or empty directory")
@@ -95,8 +96,13 @@ def _empty_dir(path: Path) -> bool:
 
 
 def _abandoned_in_place(entry: Path) -> bool:
-    kind, _, pid = entry.name.rpartition("-")
-    return kind == ".incomplete" and pid.isdigit() and not _process_alive(int(pid))
+    return _left_by_ended_write(entry.name, (".incomplete",))
+
+
+def _left_by_ended_write(label: str, kinds: tuple[str, ...]) -> bool:
+    """Whether ``label`` is ``KIND-PID`` with KIND one of ``kinds`` and PID a process that has ended."""
+    kind, _, pid = label.rpartition("-")
+    return kind in kinds and pid.isdigit() and not _process_alive(int(pid))
 
 
 def _probe_writable(path: Path, parent: Path) -> None:
@@ -223,8 +229,7 @@ def _remove_abandoned(out_dir: Path) -> None:
     ``.NAME.replaced-PID``) once their process has ended: a whole run is now in place. A live
     process's (another satform writing here now) is left alone."""
     for path in out_dir.parent.glob(f".{out_dir.name}.*-*"):
-        kind, _, pid = path.name[len(out_dir.name) + 2:].rpartition("-")
-        if kind in ("incomplete", "replaced") and pid.isdigit() and not _process_alive(int(pid)):
+        if _left_by_ended_write(path.name[len(out_dir.name) + 2:], ("incomplete", "replaced")):
             shutil.rmtree(path, ignore_errors=True)
 
 
